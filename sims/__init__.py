@@ -1,0 +1,21 @@
+"""Simulations: scenarios, the closed loop, metrics, recordings and the `orthosim` command line.
+
+Public API (imported lazily so that `orthosim --version` stays fast):
+`run_scenario`, `RunResult`, `load_scenario`, `Scenario`, `ScenarioError`, `builtin_names`.
+"""
+
+_EXPORTS = {
+    "run_scenario": "orthosim.sims.api", "RunResult": "orthosim.sims.api",
+    "load_scenario": "orthosim.sims.scenario", "Scenario": "orthosim.sims.scenario",
+    "ScenarioError": "orthosim.sims.scenario", "builtin_names": "orthosim.sims.scenario",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        import importlib
+
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'orthosim.sims' has no attribute {name!r}")

@@ -1,0 +1,75 @@
+"""The `orthosim` command line.
+
+Exit status: 0 success, 1 a check failed, 2 bad usage or input (the message names what was wrong).
+User errors print one line to stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib import metadata
+
+
+def _version() -> str:
+    try:
+        return metadata.version("orthosim")
+    except metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits with status 2 and one line of message on bad usage."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="orthosim", description="Pneumatic tremor-suppression orthosis simulator.")
+    parser.add_argument("--version", action="version", version=f"orthosim {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.add_parser("info", help="versions, plugin library and whether orthosim.pneumatic is registered")
+    from orthosim.sims import commands  # `run` and `list` (sims/commands.py)
+
+    commands.add_subparsers(sub)
+    return parser
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """Print orthosim and MuJoCo versions, the plugin library, and whether the plugin works."""
+    from orthosim.actuator import _registration as reg
+
+    import mujoco  # runs the mujoco.plugins entry point
+
+    ok, reason = reg.probe()
+    print(f"orthosim {_version()}")
+    print(f"mujoco {mujoco.mj_versionString()}")
+    print(f"plugin library: {reg.library_path() or 'not found'}")
+    print(f"plugin built against mujoco: {reg.built_against() or 'unknown'}")
+    if ok:
+        print(f"{reg.PLUGIN_NAME}: registered")
+        return 0
+    print(f"{reg.PLUGIN_NAME}: NOT registered: {reason}")
+    return 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return 2
+    if args.command == "info":
+        return cmd_info(args)
+    from orthosim.sims import commands
+
+    if args.command in commands.COMMANDS:
+        return commands.dispatch(args)
+    parser.error(f"unknown command {args.command!r}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,93 @@
+"""The C plugin's act_dot and actuator_force equal the Python reference on thousands of random states."""
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from orthosim import actuator as pn
+
+BENCH = Path(__file__).resolve().parents[1] / "models" / "bench.xml"
+
+
+def _random_states(model, data, rng, n):
+    """Yield n random (act, xp, xp_dot, ctrl) states written into `data`, after mj_forward."""
+    params = pn.PneumaticParams.from_model(model)
+    atm, supply = params.supply.atm_pressure, params.supply.supply_pressure
+    tendon = model.actuator_trnid[0, 0]
+    centre = model.tendon_range[tendon].mean()
+    for _ in range(n):
+        act = np.empty((2, 3))
+        act[:, 0] = rng.uniform(-atm, 1.2 * supply - atm, 2)  # vacuum … above supply (gauge)
+        # spool across the dead zone, both ports, exactly closed, and saturated
+        act[:, 1] = rng.choice([rng.uniform(-1, 1), rng.uniform(-0.15, 0.15), 0.0, 1.0, -1.0],
+                               size=2, p=[0.5, 0.3, 0.05, 0.075, 0.075])
+        act[:, 2] = rng.uniform(-1e-3, 1e-3, 2)
+        if rng.random() < 0.1:  # equal pressures with a port: the regularised band and its edge
+            act[:, 0] = rng.choice([supply - atm, 0.0]) * rng.uniform(0.985, 1.0)
+        data.act[:] = act.ravel()
+        data.qpos[0] = rng.uniform(-0.03, 0.03)  # across the stroke and past both end-stops
+        data.qvel[0] = rng.uniform(-0.5, 0.5)
+        data.ctrl[:2] = rng.uniform(-2.0, 2.0, 2)  # beyond ctrlrange too
+        mujoco.mj_forward(model, data)
+        xp = data.ten_length[tendon] - centre
+        yield act, xp, data.ten_velocity[tendon], data.ctrl[:2].copy(), params
+
+
+def _pressure_rate_scale(params, act, xp, xp_dot):
+    """Sum of the magnitudes of the terms of eq. 1: the scale against which 1e-10 relative is meant."""
+    p = act[:, 0] + params.supply.atm_pressure
+    v = np.array(pn.chamber_volumes(params, xp))
+    dv = np.array(pn.chamber_volume_rates(params, xp, xp_dot))
+    mdot, _ = pn.valve_mass_flow(params, p, act[:, 1])
+    rt = params.gas.gas_constant * params.gas.temperature
+    th = params.thermo
+    return (rt / v * max(th.alpha_in, th.alpha_out) * np.abs(mdot)
+            + th.alpha_volume * np.maximum(p, 0) / v * np.abs(dv))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_act_dot_and_force_equal_the_reference(seed):
+    model = mujoco.MjModel.from_xml_path(str(BENCH))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(seed)
+    n = 0
+    for act, xp, xp_dot, ctrl, params in _random_states(model, data, rng, 2500):
+        ref = pn.act_dot(params, act, xp, xp_dot, ctrl, ctrlrange=tuple(model.actuator_ctrlrange[0]))
+        got = data.act_dot.reshape(2, 3)
+        scale = _pressure_rate_scale(params, act, xp, xp_dot)
+        np.testing.assert_allclose(got[:, 0], ref[:, 0], rtol=1e-10, atol=1e-10 * scale.max() + 1e-300)
+        np.testing.assert_allclose(got[:, 1], ref[:, 1], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(got[:, 2], ref[:, 2], rtol=1e-10, atol=1e-22)
+        fa, fb = pn.actuator_forces(params, act[0, 0], act[1, 0])
+        np.testing.assert_allclose(data.actuator_force[:2], [fa, fb], rtol=1e-10, atol=1e-12)
+        n += 1
+    assert n == 2500
+
+
+def test_random_states_cover_every_regime():
+    """The sample above reaches every branch: both ports, both directions, sonic, subsonic, the band."""
+    model = mujoco.MjModel.from_xml_path(str(BENCH))
+    data = mujoco.MjData(model)
+    seen = set()
+    for act, xp, _, _, params in _random_states(model, data, np.random.default_rng(0), 2500):
+        atm, supply = params.supply.atm_pressure, params.supply.supply_pressure
+        for p_gauge, z in act[:, :2]:
+            p = p_gauge + atm
+            port = supply if z > 0 else atm
+            if z == 0:
+                seen.add("closed")
+                continue
+            r = min(p, port) / max(p, port)
+            branch = ("sonic" if r <= params.valve.critical_ratio
+                      else "band" if r > 0.99 else "subsonic")
+            seen.add(("supply" if z > 0 else "exhaust", "in" if port >= p else "out", branch))
+            seen.add("dead zone" if abs(z) < 0.09 else "open")
+        seen.add("beyond stroke" if abs(xp) > params.cylinder.stroke / 2 else "inside stroke")
+    for port in ("supply", "exhaust"):
+        for direction in ("in", "out"):
+            assert (port, direction, "subsonic") in seen
+            assert (port, direction, "band") in seen
+    assert ("supply", "in", "sonic") in seen and ("exhaust", "out", "sonic") in seen
+    assert {"closed", "dead zone", "open", "beyond stroke", "inside stroke"} <= seen
