@@ -187,3 +187,10 @@ def test_many_failures_then_batch_of_good_models():
         d.ctrl[:] = [0.5, -0.5]
         mujoco.mj_step(m, d, nstep=10)
         assert all(math.isfinite(x) for x in d.act)
+
+
+def test_force_limit_is_refused():
+    attrs = 'forcelimited="true" forcerange="-10 10"'
+    xml = pneumatic_mjcf().replace('ctrlrange="-1 1"/>', f'ctrlrange="-1 1" {attrs}/>', 1)
+    assert attrs in xml
+    _raises(xml, "'forcelimited'")

@@ -360,7 +360,8 @@ static void precompute(Pneumatic* c) {
   c->rt = c->gas_constant_j_kgk * c->temperature_k;
 }
 
-/* model checks: two actuators, actdim 3, same tendon, gear 1, tendon limited, range width = stroke */
+/* model checks: two actuators, actdim 3, no force limit, same tendon, gear 1, tendon limited,
+ * range width = stroke */
 static int check_model(const mjModel* m, int instance, Pneumatic* c) {
   const char* name = instance_name(m, instance);
   int n = 0;
@@ -389,6 +390,13 @@ static int check_model(const mjModel* m, int instance, Pneumatic* c) {
     if (m->actuator_trntype[i] != mjTRN_TENDON) {
       mju_warning(PLUGIN_NAME ": instance '%s', chamber %s (actuator %d): expected a 'tendon' "
                   "transmission (the cylinder's line of action)", name, chamber, i);
+      return 0;
+    }
+    /* a force limit would silently change eq. 5 (act limits need a dyntype, refused above) */
+    if (m->actuator_forcelimited[i]) {
+      mju_warning(PLUGIN_NAME ": instance '%s', chamber %s (actuator %d): 'forcelimited' = 'true': "
+                  "expected no force limit on a pneumatic chamber (its force is eq. 5 of its "
+                  "pressure)", name, chamber, i);
       return 0;
     }
     if (m->actuator_gear[6 * i] != 1) {
