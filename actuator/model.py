@@ -117,7 +117,7 @@ def _flow_shape(params: PneumaticParams, r):
 
 
 def _flow_gain(params: PneumaticParams) -> float:
-    """K = Cf·C2/√T of eq. 14."""
+    """Kf = Cf·C2/√T of eq. 14."""
     return params.valve.discharge_coeff * params.gas.c2 / np.sqrt(params.gas.temperature)
 
 

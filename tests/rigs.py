@@ -1,51 +1,119 @@
-"""Minimal MJCF rigs around one `orthosim.pneumatic` cylinder, for physics and accuracy tests.
+"""Minimal MJCF rigs around one `orthosim.pneumatic` cylinder, for config, physics and accuracy tests.
 
-- `blocked`: the tendon runs between two world-fixed sites, so the piston cannot move (V̇ = 0 exactly)
+- `pneumatic_mjcf`: a slider on a spatial tendon, with switches that break the model on purpose.
+- `rig("blocked")`: the tendon runs between two world-fixed sites, so the piston cannot move (V̇ = 0 exactly)
   and sits at `xp`.
-- `gliding`: the rod end is a frictionless slider of huge mass with no gravity, so the piston moves at
+- `rig("gliding")`: the rod end is a frictionless slider of huge mass with no gravity, so the piston moves at
   constant velocity whatever the cylinder pushes (1e9 kg: 30 N shifts it by < 1e-8 m in 1 s). That
   prescribes xp(t) = xp0 + v·t for comparisons with an independent integration.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping, Sequence
+
 import mujoco
 import numpy as np
 
+#: Stroke of the helper model's cylinder (m), equal to the plugin default.
 STROKE_M = 50.8e-3
-MID_M = 0.15  # tendon length at mid-stroke
+#: Tendon length at qpos = 0 (m): the piston starts at mid-stroke.
+MID_LENGTH_M = 0.1
 
 
-def _config_xml(config: dict[str, object] | None) -> str:
-    return "".join(f'<config key="{k}" value="{v}"/>' for k, v in (config or {}).items())
+def pneumatic_mjcf(
+    config: Mapping[str, object] | None = None,
+    *,
+    tendon_range: tuple[float, float] | None = None,
+    limited: bool = True,
+    actdim: Sequence[int] = (3, 3),
+    gear: Sequence[float] = (1, 1),
+    second_tendon: bool = False,
+    n_actuators: int = 2,
+    blocked: bool = False,
+    xp_m: float = 0.0,
+    mass_kg: float = 0.1,
+    joint_damping: float = 1.0,
+    timestep: float = 1e-4,
+    integrator: str = "Euler",
+    gravity: bool = True,
+    **overrides: object,
+) -> str:
+    """MJCF of a slider on a spatial tendon between two sites, driven by one orthosim.pneumatic
+    instance ("cylinder") through actuators "chamber_a" and "chamber_b".
+
+    `config` and `overrides` (keyword form, e.g. ``bore="1e-2"``) are the plugin's config keys; values
+    are written verbatim. The tendon range defaults to the stroke (the `stroke` key if given, else the
+    plugin default) centred on the initial length. The keyword-only arguments break the model on
+    purpose: `second_tendon` puts chamber b on another tendon, `n_actuators` < 2 drops chamber b,
+    `actdim`/`gear` are per chamber. `blocked` removes the slide joint (piston held at `xp_m`);
+    otherwise the piston (`mass_kg`, joint `joint_damping`) starts at `xp_m`.
+    """
+    keys = dict(config or {})
+    keys.update(overrides)
+    stroke = float(keys["stroke"]) if _is_stroke(keys.get("stroke")) else STROKE_M
+    lo, hi = tendon_range or (MID_LENGTH_M - stroke / 2, MID_LENGTH_M + stroke / 2)
+    cfg = "\n".join(f'        <config key="{k}" value="{v}"/>' for k, v in keys.items())
+    joint = "" if blocked else (
+        f'<joint name="slide" type="slide" axis="1 0 0" damping="{joint_damping}"/>')
+    tendons = ["cylinder", "other" if second_tendon else "cylinder"]
+    actuators = "\n".join(
+        f'    <plugin name="chamber_{c}" instance="cylinder" tendon="{tendons[i]}" actdim="{actdim[i]}"'
+        f' gear="{gear[i]}" ctrlrange="-1 1"/>'
+        for i, c in enumerate("ab"[:n_actuators])
+    )
+    return f"""
+<mujoco model="pneumatic_test">
+  <option timestep="{timestep}" integrator="{integrator}" gravity="{'0 0 -9.81' if gravity else '0 0 0'}"/>
+  <extension>
+    <plugin plugin="orthosim.pneumatic">
+      <instance name="cylinder">
+{cfg}
+      </instance>
+    </plugin>
+  </extension>
+  <worldbody>
+    <site name="anchor" pos="0 0 0"/>
+    <body name="piston" pos="{MID_LENGTH_M + xp_m!r} 0 0">
+      {joint}
+      <geom type="sphere" size="0.01" mass="{mass_kg!r}"/>
+      <site name="rod_end"/>
+    </body>
+  </worldbody>
+  <tendon>
+    <spatial name="cylinder" limited="{str(limited).lower()}" range="{lo!r} {hi!r}">
+      <site site="anchor"/>
+      <site site="rod_end"/>
+    </spatial>
+    <spatial name="other" limited="true" range="{lo!r} {hi!r}">
+      <site site="anchor"/>
+      <site site="rod_end"/>
+    </spatial>
+  </tendon>
+  <actuator>
+{actuators}
+  </actuator>
+</mujoco>
+"""
+
+
+def _is_stroke(value: object) -> bool:
+    """Whether `value` is a usable stroke for the tendon range (a finite number > 0)."""
+    try:
+        stroke = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
+    return math.isfinite(stroke) and stroke > 0
 
 
 def rig_xml(kind: str, *, config=None, xp_m: float = 0.0, timestep: float = 1e-4,
-            integrator: str = "RK4", mass_kg: float = 1e9) -> str:
+            integrator: str = "RK4") -> str:
     """MJCF text of a `blocked` or `gliding` rig (see module docstring)."""
-    lo, hi = MID_M - STROKE_M / 2, MID_M + STROKE_M / 2
-    if kind == "blocked":
-        end = f'<site name="rod_end" pos="{MID_M + xp_m} 0 0"/>'
-    elif kind == "gliding":
-        end = (f'<body name="rod" pos="{MID_M} 0 0"><joint name="slide" type="slide" axis="1 0 0"/>'
-               f'<geom type="sphere" size="0.005" mass="{mass_kg}"/>'
-               '<site name="rod_end"/></body>')
-    else:
+    if kind not in ("blocked", "gliding"):
         raise ValueError(f"unknown rig kind {kind!r}")
-    return f"""
-<mujoco>
-  <option timestep="{timestep}" integrator="{integrator}" gravity="0 0 0"/>
-  <extension><plugin plugin="orthosim.pneumatic">
-    <instance name="cylinder">{_config_xml(config)}</instance>
-  </plugin></extension>
-  <worldbody><site name="base" pos="0 0 0"/>{end}</worldbody>
-  <tendon><spatial name="cylinder" range="{lo!r} {hi!r}">
-    <site site="base"/><site site="rod_end"/></spatial></tendon>
-  <actuator>
-    <plugin name="chamber_a" instance="cylinder" tendon="cylinder" actdim="3" ctrlrange="-1 1"/>
-    <plugin name="chamber_b" instance="cylinder" tendon="cylinder" actdim="3" ctrlrange="-1 1"/>
-  </actuator>
-</mujoco>"""
+    return pneumatic_mjcf(config, blocked=kind == "blocked", xp_m=xp_m, mass_kg=1e9,
+                          joint_damping=0.0, timestep=timestep, integrator=integrator, gravity=False)
 
 
 def rig(kind: str, **kwargs) -> tuple[mujoco.MjModel, mujoco.MjData]:

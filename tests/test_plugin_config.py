@@ -9,7 +9,7 @@ import re
 import mujoco
 import pytest
 
-from conftest import pneumatic_mjcf
+from rigs import pneumatic_mjcf
 
 DEFAULT_VALVE_AREA = "0 0 5.94e-6 -4.26e-6 3.2e-7 -40 3.6"
 

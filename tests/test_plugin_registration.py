@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import pneumatic_mjcf, run_python
+from conftest import run_python
+from rigs import pneumatic_mjcf
 
 GOOD = pneumatic_mjcf()
 
