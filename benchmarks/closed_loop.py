@@ -1,0 +1,136 @@
+"""Closed-loop speed: real-time factor of a paper-fig4 run and its cost over bare physics.
+
+    python benchmarks/closed_loop.py [--duration 20] [--profile-duration 2] [--top 15]
+
+Prints, from one invocation:
+1. the real-time factor of a `--duration` s paper-fig4 run (the real controller and sensors; the wall
+   time covers model compile, set-up and the loop; simulated time includes the settling period);
+2. bare physics of the same model and timestep with constant commands, both as one `mj_step(nstep=all)`
+   call and as one `mj_step(nstep=N)` call per control tick from Python, and the closed loop's cost
+   relative to them;
+3. where the time goes per control tick (instrumented run: physics, plant read, sensors, controller,
+   the rest of the loop);
+4. a cProfile top list of a shorter run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import pstats
+import time
+
+import mujoco
+import numpy as np
+
+from orthosim.sims import loop
+from orthosim.sims.api import run_scenario
+from orthosim.sims.scenario import load_scenario
+
+
+class Timed:
+    """Wrap a method and accumulate its wall time."""
+
+    def __init__(self, fn):
+        self.fn, self.total, self.calls = fn, 0.0, 0
+
+    def __call__(self, *args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.total += time.perf_counter() - t
+            self.calls += 1
+
+
+def bare_physics(scenario, n_ticks: int) -> tuple[float, float, int]:
+    model = loop.build_model(scenario)
+    nstep = loop.steps_per_tick(model, scenario.control_rate_hz)
+    data = mujoco.MjData(model)
+    data.act[model.actuator_actadr[:2]] = 1.7e5  # chambers near the run's pressures
+    data.ctrl[:2] = 0.05
+    t = time.perf_counter()
+    mujoco.mj_step(model, data, nstep * n_ticks)
+    one_call = time.perf_counter() - t
+    mujoco.mj_resetData(model, data)
+    data.ctrl[:2] = 0.05
+    t = time.perf_counter()
+    for _ in range(n_ticks):
+        mujoco.mj_step(model, data, nstep)
+    per_tick = time.perf_counter() - t
+    return one_call, per_tick, nstep
+
+
+def instrumented(scenario) -> dict[str, float]:
+    """Per-tick µs of each part, from a run with the plant, sensors and controller methods wrapped."""
+    model = loop.build_model(scenario)
+    nstep = loop.steps_per_tick(model, scenario.control_rate_hz)
+    params = loop.PneumaticParams.from_model(model, 0)
+    plant = loop.MujocoPlant(model)
+    times = loop.tick_times(scenario)
+    refs = loop.ReferenceTable(scenario, times)
+    controller, sensors = loop.make_controller_and_sensors(scenario, params)
+    gauge = loop.desired_mean_pressures(params, refs.mean_force_n, refs.mean_stiffness_n_m, 0.0) \
+        - params.supply.atm_pressure
+    controller.reset(1)
+    plant.reset(float(times[0]), gauge[None, :], refs.load_position_m[0])
+    parts = {"physics (mj_step + fwdPosition/Velocity)": Timed(plant.advance), "plant read": Timed(plant.read),
+             "sensors.measure": Timed(sensors.measure), "controller.step": Timed(controller.step)}
+    plant.advance, plant.read = parts["physics (mj_step + fwdPosition/Velocity)"], parts["plant read"]
+    sensors.measure, controller.step = parts["sensors.measure"], parts["controller.step"]
+    t = time.perf_counter()
+    loop.run_loop(plant, controller, sensors, refs, nstep, load_commands=refs.load_position_m)
+    total = time.perf_counter() - t
+    n = len(times)
+    out = {k: 1e6 * v.total / n for k, v in parts.items()}
+    out["loop (reference, apply, record, wrappers)"] = 1e6 * total / n - sum(out.values())
+    out["total"] = 1e6 * total / n
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--profile-duration", type=float, default=2.0)
+    ap.add_argument("--top", type=int, default=15)
+    args = ap.parse_args()
+
+    scenario = load_scenario("paper-fig4").with_duration(args.duration)
+    result = run_scenario(scenario)
+    run = result.metrics["run"]
+    n_ticks = len(result.traces)
+    print(f"paper-fig4, {args.duration:g} s (+{scenario.settle_s:g} s settling), {run['integrator']} "
+          f"timestep {run['physics_timestep_s']:g} s, {run['physics_steps_per_tick']} steps per "
+          f"{1e3 / run['control_rate_hz']:g} ms tick, {n_ticks} ticks")
+    print(f"  closed loop: {run['wall_time_s']:.2f} s wall, real-time factor {run['real_time_factor']:.2f}x"
+          f"   (force error {result.metrics['force_rms_error_pct']:.3g} %, passed={result.passed})")
+
+    one_call, per_tick, nstep = bare_physics(scenario, n_ticks)
+    sim = n_ticks / scenario.control_rate_hz
+    print(f"  bare physics, constant commands, one mj_step call: {one_call:.2f} s wall, "
+          f"{sim / one_call:.1f}x real time, {1e6 * one_call / (n_ticks * nstep):.2f} µs per step")
+    print(f"  bare physics, one mj_step(nstep={nstep}) per tick from Python: {per_tick:.2f} s wall, "
+          f"{sim / per_tick:.1f}x real time")
+    print(f"  closed-loop cost over bare physics: {run['wall_time_s'] / one_call:.1f}x (one call), "
+          f"{run['wall_time_s'] / per_tick:.1f}x (per-tick calls)")
+
+    short = scenario.with_duration(args.profile_duration)
+    split = instrumented(short)
+    print(f"\nper control tick ({args.profile_duration:g} s instrumented run), µs:")
+    for name, us in split.items():
+        print(f"  {name:<45} {us:8.1f}  {100 * us / split['total']:5.1f} %")
+
+    prof = cProfile.Profile()
+    prof.enable()
+    run_scenario(short)
+    prof.disable()
+    s = io.StringIO()
+    pstats.Stats(prof, stream=s).sort_stats("tottime").print_stats(args.top)
+    print(f"\ncProfile, {args.profile_duration:g} s run, top {args.top} by own time:")
+    print("\n".join(line for line in s.getvalue().splitlines() if line.strip())[:6000])
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    main()

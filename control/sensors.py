@@ -1,0 +1,169 @@
+"""Sensors and estimation: two chamber pressure sensors, a piston position sensor, and a velocity and
+acceleration estimator for the piston, sampled at the control rate.
+
+Each measurement is: true value + Gaussian noise (σ), quantised to the ADC step (round to nearest),
+clipped to the sensor's range (its full scale). Noise comes from a seeded `numpy.random.Generator`
+and is drawn in blocks, so a run with the same seed, batch size and call sequence repeats exactly.
+
+Estimator: a steady-state Kalman filter on a constant-acceleration model driven by white jerk
+(Bar-Shalom, Li & Kirubarajan 2001, §6.3.3, "Wiener process acceleration" model), state [x, ẋ, ẍ],
+measurement the quantised position with variance σ² + q²/12. Its gain is solved once (discrete algebraic
+Riccati equation), so each tick is one 3×3 matrix product over the batch. It is linear, so its lag is
+exact from its transfer function: `SensorSuite.estimator_response(f)` gives gain and phase lag of the
+velocity and acceleration estimates against the true derivatives (docs/control.md lists the numbers).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from orthosim.control.types import Measurement
+
+_ESTIMATORS = ("kalman",)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Sensor and estimator parameters (SI). Defaults and their sources: docs/control.md §Sensors.
+
+    Pressure: Honeywell ASCX100AN, 0–100 psi absolute (0–6.895 bar), 0.25–4.25 V span, read by an
+    NI 9205 (16 bit over ±10 V = 305 µV): one ADC step is 305 µV/(4.0 V/6.895e5 Pa) = 52.6 Pa.
+    The noise σ = 300 Pa is an estimate (datasheet not available; the value the DESIGN prototype used).
+    Position: Honeywell MLT linear sensor, estimated 0–5 V over the 50.8 mm stroke on the same ADC:
+    step 3.1 µm; noise σ = 5 µm [est].
+    """
+
+    pressure_min_pa: float = 0.0
+    pressure_max_pa: float = 6.895e5
+    pressure_noise_pa: float = 300.0  # σ [est]
+    pressure_quantum_pa: float = 52.6  # ADC step; 0 = no quantisation
+    position_min_m: float = -0.0254
+    position_max_m: float = 0.0254
+    position_noise_m: float = 5.0e-6  # σ [est]
+    position_quantum_m: float = 3.1e-6  # ADC step [est]; 0 = no quantisation
+    estimator: str = "kalman"
+    estimator_jerk_psd: float = 1.0e5  # white-jerk spectral density of the Kalman model, m²/s⁵
+    noise_block: int = 1024  # ticks of noise drawn at once
+
+    def __post_init__(self) -> None:
+        for name in ("pressure_min_pa", "pressure_max_pa", "pressure_noise_pa", "pressure_quantum_pa",
+                     "position_min_m", "position_max_m", "position_noise_m", "position_quantum_m",
+                     "estimator_jerk_psd"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not math.isfinite(value):
+                raise ValueError(f"sensor option '{name}' = {value!r}: expected a finite number")
+            object.__setattr__(self, name, float(value))
+        for name in ("pressure_noise_pa", "pressure_quantum_pa", "position_noise_m", "position_quantum_m"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"sensor option '{name}' = {getattr(self, name)!r}: expected a value >= 0")
+        if not self.pressure_max_pa > self.pressure_min_pa:
+            raise ValueError(f"sensor option 'pressure_max_pa' = {self.pressure_max_pa!r}: expected a value "
+                             f"> pressure_min_pa ({self.pressure_min_pa!r})")
+        if not self.position_max_m > self.position_min_m:
+            raise ValueError(f"sensor option 'position_max_m' = {self.position_max_m!r}: expected a value "
+                             f"> position_min_m ({self.position_min_m!r})")
+        if self.estimator not in _ESTIMATORS:
+            raise ValueError(f"sensor option 'estimator' = {self.estimator!r}: expected one of {_ESTIMATORS}")
+        if not self.estimator_jerk_psd > 0:
+            raise ValueError(f"sensor option 'estimator_jerk_psd' = {self.estimator_jerk_psd!r}: "
+                             "expected a value > 0")
+        if isinstance(self.noise_block, bool) or not isinstance(self.noise_block, int) or self.noise_block < 1:
+            raise ValueError(f"sensor option 'noise_block' = {self.noise_block!r}: expected an integer >= 1")
+
+    @classmethod
+    def ideal(cls) -> "SensorConfig":
+        """No noise, no quantisation (the estimator still runs)."""
+        return cls(pressure_noise_pa=0.0, pressure_quantum_pa=0.0, position_noise_m=0.0,
+                   position_quantum_m=0.0)
+
+
+def kalman_gain(dt_s: float, jerk_psd: float, measurement_var: float):
+    """(F, K): transition and steady-state Kalman gain of the white-jerk constant-acceleration model."""
+    dt = dt_s
+    f = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    q = jerk_psd * np.array([[dt**5 / 20, dt**4 / 8, dt**3 / 6],
+                             [dt**4 / 8, dt**3 / 3, dt**2 / 2],
+                             [dt**3 / 6, dt**2 / 2, dt]])
+    h = np.array([[1.0, 0.0, 0.0]])
+    r = np.array([[max(measurement_var, 1e-18)]])
+    p_prior = scipy.linalg.solve_discrete_are(f.T, h.T, q, r)
+    k = p_prior @ h.T / (h @ p_prior @ h.T + r)
+    return f, k[:, 0]
+
+
+class SensorSuite:
+    """Noisy, quantised sensors and the piston-rate estimator for a batch of B cylinders."""
+
+    def __init__(self, config: SensorConfig, dt_s: float, batch_size: int = 1, seed: int | None = 0):
+        if not dt_s > 0:
+            raise ValueError(f"dt_s = {dt_s!r}: expected a sample period > 0")
+        self.config = c = config
+        self.dt_s = dt_s
+        self.batch_size = batch_size
+        var = c.position_noise_m**2 + c.position_quantum_m**2 / 12
+        self.transition, self.gain = kalman_gain(dt_s, c.estimator_jerk_psd, var)
+        # row-vector form of predict + update: x⁺ = x·Fᵀ(I − h·Kᵀ) + y·Kᵀ
+        h = np.array([1.0, 0.0, 0.0])
+        self._a = self.transition.T @ (np.eye(3) - np.outer(h, self.gain))
+        self._rng = np.random.default_rng(seed)
+        self._block_p = np.zeros((0, batch_size, 2))
+        self._block_x = np.zeros((0, batch_size))
+        self._i = 0
+        self._state = None
+
+    def reset(self, seed: int | None = None) -> None:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self._block_p = np.zeros((0, self.batch_size, 2))
+        self._i = 0
+        self._state = None
+
+    def _noise(self):
+        if self._i >= len(self._block_p):
+            n, b, c = self.config.noise_block, self.batch_size, self.config
+            self._block_p = self._rng.standard_normal((n, b, 2)) * c.pressure_noise_pa
+            self._block_x = self._rng.standard_normal((n, b)) * c.position_noise_m
+            self._i = 0
+        i = self._i
+        self._i += 1
+        return self._block_p[i], self._block_x[i]
+
+    def measure(self, time_s: float, pressure_pa, position_m) -> Measurement:
+        """One sample: true absolute pressures (B, 2) and piston position (B,) → `Measurement`."""
+        c = self.config
+        noise_p, noise_x = self._noise()
+        p = np.asarray(pressure_pa, dtype=float) + noise_p
+        if c.pressure_quantum_pa > 0:
+            p = np.round(p / c.pressure_quantum_pa) * c.pressure_quantum_pa
+        p = np.clip(p, c.pressure_min_pa, c.pressure_max_pa)  # full scale of the sensor
+        x = np.asarray(position_m, dtype=float) + noise_x
+        if c.position_quantum_m > 0:
+            x = np.round(x / c.position_quantum_m) * c.position_quantum_m
+        x = np.clip(x, c.position_min_m, c.position_max_m)
+        if self._state is None:
+            self._state = np.zeros((len(x), 3))
+            self._state[:, 0] = x
+        else:
+            self._state = self._state @ self._a + x[:, None] * self.gain
+        s = self._state
+        return Measurement(time_s, p, x, s[:, 1].copy(), s[:, 2].copy())
+
+    def estimator_response(self, frequency_hz):
+        """Exact steady-state response of the estimator to a sinusoidal position at `frequency_hz`:
+        (velocity gain, velocity lag in degrees, acceleration gain, acceleration lag in degrees), each
+        against the true derivative (lag > 0 = estimate behind)."""
+        f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+        w = 2 * np.pi * f
+        a_col = self._a.T  # column form x⁺ = A x + K y
+        out = []
+        for wi in w:
+            zinv = np.exp(-1j * wi * self.dt_s)
+            tf = np.linalg.solve(np.eye(3) - a_col * zinv, self.gain.astype(complex))
+            hv, ha = tf[1] / (1j * wi), tf[2] / (-(wi**2))
+            out.append((abs(hv), -np.degrees(np.angle(hv)), abs(ha), -np.degrees(np.angle(ha))))
+        return np.array(out).T if len(out) > 1 else np.array(out[0])

@@ -1,0 +1,157 @@
+"""Python API: run a scenario as `orthosim run` does.
+
+    from orthosim.sims import run_scenario
+    result = run_scenario("paper-fig4", duration_s=2.0, overrides=["reference.force.amplitude_n=10"])
+    result.metrics["force_rms_error_pct"], result.traces["force_n"]
+
+`run_scenario(..., out_dir=DIR)` also writes DIR/traces.csv and DIR/metrics.json (each whole or not at
+all). The Rerun recording (DIR/recording.rrd) lands with the recording issue; until then none is written,
+with or without `rrd`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from orthosim.sims import metrics as metrics_mod
+from orthosim.sims.loop import simulate
+from orthosim.sims.scenario import Scenario, load_scenario
+from orthosim.sims.traces import Traces, from_simulation
+
+
+@dataclass
+class RunResult:
+    """Traces (one row per control tick), metrics (as in metrics.json) and the scenario that ran."""
+
+    traces: Traces
+    metrics: dict[str, Any]
+    scenario: Scenario
+    out_dir: Path | None = None
+
+    @property
+    def passed(self) -> bool:
+        """The run was stable and every `[checks]` bound held."""
+        return bool(self.metrics.get("passed", False))
+
+
+class ProgressBar:
+    """A one-line progress bar on a terminal's stderr; prints nothing when stderr is not a terminal."""
+
+    def __init__(self, label: str, simulated_s: float, stream=None, width: int = 30):
+        self.stream = stream or sys.stderr
+        self.enabled = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.label, self.simulated_s, self.width = label, simulated_s, width
+        self.start = time.perf_counter()
+        self.last = -1.0
+
+    def __call__(self, k: int, n: int) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if k < n and now - self.last < 0.1:
+            return
+        self.last = now
+        frac = k / n if n else 1.0
+        filled = int(round(frac * self.width))
+        wall = now - self.start
+        rtf = f"{frac * self.simulated_s / wall:5.1f}x real time" if wall > 0 and k else ""
+        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (self.width - filled)}] "
+                          f"{100 * frac:3.0f}% {rtf}")
+        if k >= n:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_dir: str | Path | None = None,
+                 duration_s: float | None = None, overrides: Sequence[str] = (),
+                 progress: bool | Callable[[int, int], None] = False, rrd: bool = True,
+                 controller=None, sensors=None) -> RunResult:
+    """Run a scenario (a `Scenario`, a built-in name, a TOML path, or None for the default built-in).
+
+    `overrides` are `key.path=value` strings as for `--set` (names/paths only); `duration_s` replaces
+    the scenario's. `progress=True` shows a bar on a terminal's stderr (a callable `(k, n)` is called
+    instead). `controller` / `sensors` replace the scenario's (stand-ins for tests and benchmarks).
+    Raises `ScenarioError` (a ValueError naming the key) for bad input, `RunError` if the run cannot
+    be set up. With `out_dir`, writes traces.csv and metrics.json there, each atomically."""
+    if isinstance(scenario_or_name, Scenario):
+        if overrides:
+            raise TypeError("overrides apply to scenario files: pass a name or a path, or use "
+                            "dataclasses.replace on the Scenario")
+        scenario = scenario_or_name
+    else:
+        scenario = load_scenario(scenario_or_name, overrides)
+    if duration_s is not None:
+        scenario = scenario.with_duration(duration_s)
+        if scenario.transient_s >= scenario.duration_s:
+            from orthosim.sims.scenario import ScenarioError
+
+            raise ScenarioError("--duration", duration_s, f"a duration longer than metrics.transient_s "
+                                f"({scenario.transient_s:g} s)")
+    callback = progress if callable(progress) else (
+        ProgressBar(scenario.name, scenario.settle_s + scenario.duration_s) if progress else None)
+
+    t0 = time.perf_counter()
+    sim = simulate(scenario, controller=controller, sensors=sensors, progress=callback)
+    wall = time.perf_counter() - t0
+    traces = from_simulation(sim)
+    metrics = metrics_mod.compute(traces, scenario, stable=not sim.recording.unstable)
+    simulated = len(traces) * scenario.control_dt_s
+    metrics["run"] = {
+        "wall_time_s": wall,
+        "simulated_s": simulated,
+        "real_time_factor": simulated / wall if wall > 0 else None,
+        "control_rate_hz": scenario.control_rate_hz,
+        "physics_timestep_s": float(sim.model.opt.timestep),
+        "physics_steps_per_tick": sim.nstep,
+        "integrator": _integrator_name(sim.model),
+        "seed": scenario.seed,
+    }
+    metrics["scenario_config"] = _scenario_dict(scenario)
+
+    out = None
+    if out_dir is not None:
+        out = Path(out_dir)
+        _write_outputs(out, traces, metrics)
+        # recording.rrd: written by the recording issue; `rrd` is accepted and ignored until then.
+    return RunResult(traces, metrics, scenario, out)
+
+
+def _write_outputs(out: Path, traces: Traces, metrics: dict[str, Any]) -> None:
+    """traces.csv and metrics.json as a pair: both are written under temporary names first and renamed
+    only when both are complete, so an interruption leaves neither half-written nor one without the other
+    (short of a crash between the two renames)."""
+    import os
+    import secrets
+
+    tag = secrets.token_hex(4)
+    staged = [(out / f".traces.csv.{tag}.part", out / "traces.csv"),
+              (out / f".metrics.json.{tag}.part", out / "metrics.json")]
+    try:
+        traces.write_csv(staged[0][0])
+        metrics_mod.write_json(metrics, staged[1][0])
+        for tmp, final in staged:
+            os.replace(tmp, final)
+    finally:
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
+
+
+def _integrator_name(model) -> str:
+    import mujoco
+
+    return mujoco.mjtIntegrator(model.opt.integrator).name.removeprefix("mjINT_")
+
+
+def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
+    """The validated scenario as plain data (stored in metrics.json for provenance)."""
+    d = dataclasses.asdict(scenario)
+    for key in ("sensors", "plant", "checks"):
+        d[key] = dict(d[key])
+    d["controller"]["options"] = dict(d["controller"]["options"])
+    return d

@@ -1,0 +1,127 @@
+"""The `orthosim run` and `orthosim list` subcommands (wired into `orthosim.sims.cli`).
+
+    orthosim run [SCENARIO] [--out DIR] [--duration S] [--set KEY=VALUE ...] [--no-rrd]
+    orthosim list
+
+`run` with no SCENARIO runs the default built-in (`scenario.DEFAULT_SCENARIO`). It writes
+DIR/traces.csv and DIR/metrics.json (default DIR: runs/<scenario name>), each whole or not at all, and
+prints a short summary. DIR/recording.rrd lands with the recording issue: until then no recording is
+written and `--no-rrd` is accepted and changes nothing.
+
+Exit status: 0 success; 1 a check of the scenario's `[checks]` failed, the simulation went unstable, or
+the run could not be carried out (e.g. the plugin is not installed); 2 bad input (a malformed scenario
+or `--set`, an unknown name: the message names the key and what is allowed). User errors print one
+message to stderr and no traceback; Ctrl-C stops the run without leaving files behind (exit 130).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+COMMANDS = ("run", "list")
+
+
+def add_subparsers(subparsers) -> None:
+    """Register `run` and `list` on the `orthosim` parser's subparsers."""
+    run = subparsers.add_parser(
+        "run", help="run a scenario (default: the default built-in) and write traces and metrics",
+        description="Run a scenario: a built-in name (see `orthosim list`) or a path to a TOML file.")
+    run.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                     help="built-in scenario name or path to a .toml file (default: the default built-in)")
+    run.add_argument("--out", metavar="DIR", type=Path,
+                     help="output folder for traces.csv and metrics.json (default: runs/<scenario name>)")
+    run.add_argument("--duration", metavar="S", type=_duration, help="override duration_s (seconds)")
+    run.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="extend", nargs="+",
+                     default=[], help="override a scenario key, e.g. --set reference.force.amplitude_n=10 "
+                                      "controller.type=smc (value: a TOML literal; put SCENARIO first)")
+    run.add_argument("--no-rrd", action="store_true",
+                     help="write no Rerun recording (none is written yet: the recording issue adds it)")
+    subparsers.add_parser("list", help="list the built-in scenarios",
+                          description="List the built-in scenarios with their descriptions.")
+
+
+def _duration(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--duration = {text!r}: expected a number of seconds") from None
+    if not (math.isfinite(value) and 0 < value <= 3600):
+        raise argparse.ArgumentTypeError(f"--duration = {text!r}: expected a duration in (0, 3600] s")
+    return value
+
+
+def dispatch(args: argparse.Namespace) -> int:
+    return {"run": cmd_run, "list": cmd_list}[args.command](args)
+
+
+def _error(command: str, message: str) -> None:
+    print(f"orthosim {command}: error: {message}", file=sys.stderr)
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from orthosim.sims.scenario import DEFAULT_SCENARIO, builtin_names, describe
+
+    names = builtin_names()
+    width = max((len(n) for n in names), default=0)
+    for name in names:
+        mark = " (default)" if name == DEFAULT_SCENARIO else ""
+        print(f"{name:<{width}}  {describe(name)}{mark}")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from orthosim.sims.api import run_scenario
+    from orthosim.sims.loop import RunError
+    from orthosim.sims.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario, args.overrides)
+        out = args.out if args.out is not None else Path("runs") / scenario.name
+        result = run_scenario(scenario, out_dir=out, duration_s=args.duration, progress=True,
+                              rrd=not args.no_rrd)
+    except ScenarioError as exc:
+        _error("run", str(exc))
+        return 2
+    except RunError as exc:
+        _error("run", str(exc))
+        return 1
+    except KeyboardInterrupt:
+        _error("run", "interrupted; no output files written")
+        return 130
+    print(summary(result))
+    return 0 if result.passed else 1
+
+
+def summary(result) -> str:
+    """A few lines: what ran, the headline metrics, the checks, where the files are."""
+    m = result.metrics
+
+    def fmt(key: str, unit: str = "", digits: int = 3) -> str:
+        v = m.get(key)
+        return "n/a" if v is None else f"{v:.{digits}g}{unit}"
+
+    lines = [f"{m['scenario']}: {m['duration_s']:g} s simulated, {m['orthosis_mode']}"
+             + (f", {m['controller']}" if m.get("controller") else "")
+             + f"; {m['run']['real_time_factor']:.1f}x real time"]
+    if not m["stable"]:
+        lines.append("  UNSTABLE: MuJoCo reported divergence or the state became non-finite")
+    lines.append(f"  force error {fmt('force_rms_error_n', ' N')} RMS ({fmt('force_rms_error_pct', ' %')}), "
+                 f"stiffness error {fmt('stiffness_rms_error_n_per_mm', ' N/mm')} RMS")
+    if m.get("force_amplitude_ratio") is not None:
+        lines.append(f"  force at {m['force_frequency_hz']:g} Hz: amplitude ratio "
+                     f"{fmt('force_amplitude_ratio', '', 4)}, phase lag {fmt('force_phase_lag_deg', '°')}")
+    if m.get("bode"):
+        bw = m.get("force_bandwidth_3db_hz")
+        lines.append(f"  force -3 dB bandwidth: " + (f"{bw:.3g} Hz" if bw is not None else
+                                                     f"above {m['force_bandwidth_sweep_max_hz']:g} Hz"))
+    lines.append(f"  air {fmt('air_mean_slpm', ' SLPM')}, clipped {fmt('clipped_fraction')}, "
+                 f"peak force {fmt('peak_force_n', ' N')}")
+    for name, c in m["checks"].items():
+        value = "n/a" if c["value"] is None else f"{c['value']:.4g}"
+        lines.append(f"  check {name} = {c['limit']}: {value} {'ok' if c['passed'] else 'FAILED'}")
+    if result.out_dir is not None:
+        lines.append(f"  wrote {result.out_dir / 'traces.csv'}, {result.out_dir / 'metrics.json'}")
+    return "\n".join(lines)

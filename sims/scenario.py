@@ -1,0 +1,647 @@
+"""Scenario files: TOML (stdlib `tomllib`) validated into typed, frozen dataclasses.
+
+A scenario says which model to run, for how long, what the cylinder should do (desired force and
+stiffness), what the load does, which controller and sensors to use and which checks the run must pass.
+Built-ins live in `sims/scenarios/*.toml`; `orthosim list` prints their `description`.
+
+Every error is a `ScenarioError` (a `ValueError`) whose message names the dotted key, what was given and
+what is allowed; unknown keys are rejected with the closest valid name suggested. `load_scenario` also
+applies command-line overrides `key.path=value` (the value is a TOML literal; a bare word is a string).
+
+Times in seconds, frequencies in Hz, forces in N; stiffness in the file is in N/mm (the paper's unit,
+names say so) and is converted to N/m by `reference.py`. The keys are documented in README.md
+("Scenario files").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+#: Built-in models by name; a scenario's `model` may also be a path to an MJCF file.
+MODEL_DIR = Path(__file__).resolve().parent.parent / "models"
+BUILTIN_MODELS = {"bench": "bench.xml"}
+#: The scenario `orthosim run` runs when none is named (the flagship tremor scenario once it exists).
+DEFAULT_SCENARIO = "paper-fig4"
+
+CONTROLLER_TYPES = ("backstepping", "smc", "pi")
+FORCE_KINDS = ("sine", "chirp", "steps")
+LOAD_MODES = ("hold", "sine")
+ORTHOSIS_MODES = ("active", "off")
+INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
+
+
+class ScenarioError(ValueError):
+    """A scenario (file, built-in name or override) is invalid. The message names the dotted key."""
+
+    def __init__(self, key: str, given: Any = None, expected: str = "", *, source: str | None = None,
+                 message: str | None = None):
+        self.key = key
+        self.given = given
+        self.expected = expected
+        self.source = source
+        if message is None:
+            message = f"{key} = {_show(given)}: expected {expected}"
+        if source:
+            message = f"{source}: {message}"
+        super().__init__(message)
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, dict):
+        return "a table"
+    return repr(value)
+
+
+# ----------------------------------------------------------------------------------------------------
+# The typed scenario
+
+
+@dataclass(frozen=True)
+class ForceReference:
+    """Desired force Fd(t) in N: `offset_n` before t = 0, then by `kind`:
+
+    - `sine`:  offset_n + amplitude_n·sin(2π·frequency_hz·t)
+    - `chirp`: offset_n + amplitude_n·sin(φ(t)), frequency rising exponentially from `start_hz` to
+      `end_hz` over `sweep_s` (default: the run's duration), then held at `end_hz`
+    - `steps`: stepped sine: for each of `frequencies_hz` in turn, `settle_cycles + cycles` whole
+      periods starting at phase 0 (amplitude/phase are measured on the last `cycles`); after the last
+      step the last frequency continues.
+    """
+
+    kind: str = "sine"
+    amplitude_n: float = 0.0
+    offset_n: float = 0.0
+    frequency_hz: float | None = None  # sine
+    start_hz: float | None = None  # chirp
+    end_hz: float | None = None  # chirp
+    sweep_s: float | None = None  # chirp
+    frequencies_hz: tuple[float, ...] = ()  # steps
+    cycles: int = 6  # steps
+    settle_cycles: int = 2  # steps
+
+    def steps_duration_s(self) -> float:
+        """Length of the whole stepped sine (0 unless kind = steps)."""
+        if self.kind != "steps":
+            return 0.0
+        n = self.cycles + self.settle_cycles
+        return sum(n / f for f in self.frequencies_hz)
+
+
+@dataclass(frozen=True)
+class StiffnessReference:
+    """Desired stiffness Kd(t) = mean + amplitude·sin(2π·frequency_hz·t) (mean before t = 0), N/mm."""
+
+    mean_n_per_mm: float = 1.1
+    amplitude_n_per_mm: float = 0.0
+    frequency_hz: float | None = None
+
+
+@dataclass(frozen=True)
+class LoadMotion:
+    """What the load does: `hold` at `position_m`, or `sine` about it (from t = 0; held before)."""
+
+    mode: str = "hold"
+    position_m: float = 0.0
+    amplitude_m: float = 0.0
+    frequency_hz: float | None = None
+
+
+@dataclass(frozen=True)
+class Physics:
+    """Overrides of the model's `<option>`; None keeps the model's value."""
+
+    timestep_s: float | None = None
+    integrator: str | None = None
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """`type` and the options given in the file (validated through `controller_options(type)`)."""
+
+    type: str = "backstepping"
+    options: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def options_dict(self) -> dict[str, Any]:
+        return dict(self.options)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. `source` is the file it came from (relative model paths resolve there)."""
+
+    name: str
+    description: str
+    duration_s: float
+    model: str = "bench"
+    seed: int = 0
+    control_rate_hz: float = 2000.0
+    settle_s: float = 0.2
+    transient_s: float = 0.5
+    physics: Physics = field(default_factory=Physics)
+    force: ForceReference = field(default_factory=ForceReference)
+    stiffness: StiffnessReference = field(default_factory=StiffnessReference)
+    load: LoadMotion = field(default_factory=LoadMotion)
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
+    sensors: tuple[tuple[str, Any], ...] = ()
+    orthosis_mode: str = "active"
+    plant: tuple[tuple[str, Any], ...] = ()
+    checks: tuple[tuple[str, float], ...] = ()
+    source: str | None = None
+
+    @property
+    def control_dt_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    def model_path(self) -> Path:
+        """The MJCF file: a built-in name, or a path (relative to the scenario file's folder)."""
+        if self.model in BUILTIN_MODELS:
+            return MODEL_DIR / BUILTIN_MODELS[self.model]
+        path = Path(self.model).expanduser()
+        if not path.is_absolute() and self.source:
+            path = Path(self.source).resolve().parent / path
+        return path
+
+    def with_duration(self, duration_s: float) -> "Scenario":
+        """A copy with another duration (validated like the file's `duration_s`)."""
+        _positive_time("duration_s", duration_s)
+        return dataclasses.replace(self, duration_s=float(duration_s))
+
+
+# ----------------------------------------------------------------------------------------------------
+# Reading tables with errors that name the key
+
+_REQUIRED = object()
+
+
+class _Table:
+    """A TOML table being validated: typed getters that name the dotted key in every error."""
+
+    def __init__(self, data: Any, path: str):
+        if not isinstance(data, dict):
+            raise ScenarioError(path or "scenario", data, "a table")
+        self.data = data
+        self.path = path
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}" if self.path else name
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def sub(self, name: str) -> "_Table":
+        return _Table(self.data.get(name, {}), self.key(name))
+
+    def get(self, name: str, kind: str, default: Any = _REQUIRED) -> Any:
+        """kind: 'float', 'int', 'str', 'bool', 'floats' (a list of numbers)."""
+        if name not in self.data:
+            if default is _REQUIRED:
+                raise ScenarioError(self.key(name), message=f"{self.key(name)} is missing: expected "
+                                    f"{_KIND_TEXT[kind]}")
+            return default
+        return _convert(self.key(name), self.data[name], kind)
+
+    def choice(self, name: str, allowed: Sequence[str], default: Any = _REQUIRED) -> str:
+        value = self.get(name, "str", default)
+        if value not in allowed:
+            raise ScenarioError(self.key(name), value, "one of " + ", ".join(f'"{a}"' for a in allowed))
+        return value
+
+    def reject_unknown(self, valid: Sequence[str]) -> None:
+        for name in self.data:
+            if name not in valid:
+                raise ScenarioError(self.key(name), message=_unknown_message(self.key(name), name, valid))
+
+
+_KIND_TEXT = {"float": "a number", "int": "an integer", "str": "a string", "bool": "true or false",
+              "floats": "a list of numbers"}
+
+
+def _unknown_message(dotted: str, name: str, valid: Sequence[str]) -> str:
+    close = difflib.get_close_matches(name, list(valid), n=1, cutoff=0.5)
+    prefix = dotted[: -len(name)]
+    hint = f"; did you mean '{prefix}{close[0]}'?" if close else ""
+    return f"unknown key '{dotted}'{hint} (valid here: {', '.join(sorted(valid)) or 'none'})"
+
+
+def _convert(key: str, value: Any, kind: str) -> Any:
+    if kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(key, value, "a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ScenarioError(key, value, "a finite number")
+        return value
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(key, value, "an integer")
+        return value
+    if kind == "str":
+        if not isinstance(value, str):
+            raise ScenarioError(key, value, "a string")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ScenarioError(key, value, "true or false")
+        return value
+    if kind == "floats":
+        if not isinstance(value, list):
+            raise ScenarioError(key, value, "a list of numbers")
+        return tuple(_convert(f"{key}[{i}]", v, "float") for i, v in enumerate(value))
+    raise AssertionError(kind)
+
+
+def _range(key: str, value: Any, ok: bool, expected: str) -> None:
+    if not ok:
+        raise ScenarioError(key, value, expected)
+
+
+def _positive_time(key: str, value: Any) -> None:
+    _convert(key, value, "float")
+    _range(key, value, 0 < value <= 3600, "a duration in (0, 3600] s")
+
+
+# ----------------------------------------------------------------------------------------------------
+# Validation of each section
+
+_TOP_KEYS = ("name", "description", "model", "duration_s", "seed", "control_rate_hz", "settle_s",
+             "physics", "reference", "load", "controller", "sensors", "orthosis", "plant", "metrics",
+             "checks")
+_FORCE_KEYS = {
+    "common": ("kind", "amplitude_n", "offset_n"),
+    "sine": ("frequency_hz",),
+    "chirp": ("start_hz", "end_hz", "sweep_s"),
+    "steps": ("frequencies_hz", "cycles", "settle_cycles"),
+}
+MAX_FORCE_N = 100.0
+
+
+def _frequency(t: _Table, name: str, nyquist_hz: float) -> float:
+    """A required frequency, below the control Nyquist frequency."""
+    f = t.get(name, "float")
+    _range(t.key(name), f, 0 < f < nyquist_hz,
+           f"a frequency in (0, {nyquist_hz:g}) Hz (below half the control rate)")
+    return f
+
+
+def _force(t: _Table, nyquist_hz: float) -> ForceReference:
+    kind = t.choice("kind", FORCE_KINDS, "sine")
+    valid = _FORCE_KEYS["common"] + _FORCE_KEYS[kind]
+    for name in t.data:
+        for other, keys in _FORCE_KEYS.items():
+            if other not in ("common", kind) and name in keys:
+                raise ScenarioError(t.key(name), message=f"{t.key(name)} is only used with "
+                                    f"{t.key('kind')} = \"{other}\" (kind is \"{kind}\")")
+    t.reject_unknown(valid)
+    amplitude = t.get("amplitude_n", "float", 0.0)
+    _range(t.key("amplitude_n"), amplitude, 0 <= amplitude <= MAX_FORCE_N, f"a value in [0, {MAX_FORCE_N:g}] N")
+    offset = t.get("offset_n", "float", 0.0)
+    _range(t.key("offset_n"), offset, abs(offset) <= MAX_FORCE_N, f"a value in [-{MAX_FORCE_N:g}, {MAX_FORCE_N:g}] N")
+    values: dict[str, Any] = {"kind": kind, "amplitude_n": amplitude, "offset_n": offset}
+    if kind == "sine":
+        if amplitude > 0 or t.has("frequency_hz"):  # a constant force needs no frequency
+            values["frequency_hz"] = _frequency(t, "frequency_hz", nyquist_hz)
+    elif kind == "chirp":
+        values["start_hz"] = _frequency(t, "start_hz", nyquist_hz)
+        values["end_hz"] = _frequency(t, "end_hz", nyquist_hz)
+        if t.has("sweep_s"):
+            sweep = t.get("sweep_s", "float")
+            _range(t.key("sweep_s"), sweep, 0 < sweep <= 3600, "a duration in (0, 3600] s")
+            values["sweep_s"] = sweep
+    else:
+        freqs = t.get("frequencies_hz", "floats")
+        _range(t.key("frequencies_hz"), list(freqs), len(freqs) > 0, "a non-empty list of frequencies")
+        for i, f in enumerate(freqs):
+            _range(f"{t.key('frequencies_hz')}[{i}]", f, 0 < f < nyquist_hz,
+                   f"a frequency in (0, {nyquist_hz:g}) Hz (below half the control rate)")
+        cycles = t.get("cycles", "int", 6)
+        _range(t.key("cycles"), cycles, 1 <= cycles <= 1000, "an integer in [1, 1000]")
+        settle = t.get("settle_cycles", "int", 2)
+        _range(t.key("settle_cycles"), settle, 0 <= settle <= 1000, "an integer in [0, 1000]")
+        values.update(frequencies_hz=freqs, cycles=cycles, settle_cycles=settle)
+    return ForceReference(**values)
+
+
+def _stiffness(t: _Table, nyquist_hz: float) -> StiffnessReference:
+    t.reject_unknown(("mean_n_per_mm", "amplitude_n_per_mm", "frequency_hz"))
+    mean = t.get("mean_n_per_mm", "float", 1.1)
+    _range(t.key("mean_n_per_mm"), mean, 0 < mean <= 100, "a value in (0, 100] N/mm")
+    amplitude = t.get("amplitude_n_per_mm", "float", 0.0)
+    _range(t.key("amplitude_n_per_mm"), amplitude, 0 <= amplitude < mean,
+           f"a value >= 0 and below mean_n_per_mm ({mean:g} N/mm)")
+    freq = None
+    if amplitude > 0 or t.has("frequency_hz"):
+        freq = _frequency(t, "frequency_hz", nyquist_hz)
+    return StiffnessReference(mean, amplitude, freq)
+
+
+def _load(t: _Table, nyquist_hz: float) -> LoadMotion:
+    mode = t.choice("mode", LOAD_MODES, "hold")
+    valid = ("mode", "position_m") + (("amplitude_m", "frequency_hz") if mode == "sine" else ())
+    for name in ("amplitude_m", "frequency_hz"):
+        if name in t.data and mode != "sine":
+            raise ScenarioError(t.key(name), message=f"{t.key(name)} is only used with "
+                                f"{t.key('mode')} = \"sine\" (mode is \"{mode}\")")
+    t.reject_unknown(valid)
+    position = t.get("position_m", "float", 0.0)
+    _range(t.key("position_m"), position, abs(position) <= 1.0, "a position in [-1, 1] m")
+    if mode == "hold":
+        return LoadMotion("hold", position)
+    amplitude = t.get("amplitude_m", "float")
+    _range(t.key("amplitude_m"), amplitude, 0 <= amplitude <= 1.0, "a value in [0, 1] m")
+    return LoadMotion("sine", position, amplitude, _frequency(t, "frequency_hz", nyquist_hz))
+
+
+def _physics(t: _Table) -> Physics:
+    t.reject_unknown(("timestep_s", "integrator"))
+    timestep = t.get("timestep_s", "float", None)
+    if timestep is not None:
+        _range(t.key("timestep_s"), timestep, 1e-7 <= timestep <= 1e-2, "a value in [1e-7, 1e-2] s")
+    integrator = t.get("integrator", "str", None)
+    if integrator is not None:
+        _range(t.key("integrator"), integrator, integrator in INTEGRATORS,
+               "one of " + ", ".join(f'"{i}"' for i in INTEGRATORS))
+    return Physics(timestep, integrator)
+
+
+def _dataclass_table(t: _Table, cls: type, skip: Sequence[str] = ()) -> tuple[tuple[str, Any], ...]:
+    """Validate a table against a dataclass's fields: names, types, and the dataclass's own checks."""
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init and f.name not in skip}
+    t.reject_unknown(tuple(fields) + tuple(skip))
+    hints = typing.get_type_hints(cls)
+    given: dict[str, Any] = {}
+    for name, value in t.data.items():
+        if name in skip:
+            continue
+        given[name] = _coerce_to_hint(t.key(name), value, hints.get(name, Any))
+    try:
+        cls(**given)
+    except (ValueError, TypeError) as exc:
+        text = str(exc)
+        quoted = [n for n in given if f"'{n}'" in text]
+        named = quoted or sorted((n for n in given if n in text), key=text.index)
+        key = t.key(named[0]) if named else t.path
+        raise ScenarioError(key, message=f"{key}: {text}") from None
+    return tuple(given.items())
+
+
+def _coerce_to_hint(key: str, value: Any, hint: Any) -> Any:
+    """Check a TOML value against a type annotation (float, int, bool, str, tuples, Optional)."""
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if hint is Any:
+        return value
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce_to_hint(key, value, arg)
+            except ScenarioError as exc:
+                errors.append(exc.expected)
+        raise ScenarioError(key, value, " or ".join(errors))
+    if origin is typing.Literal:
+        if value not in args:
+            raise ScenarioError(key, value, "one of " + ", ".join(_show(a) for a in args))
+        return value
+    if hint is float:
+        return _convert(key, value, "float")
+    if hint is bool:
+        return _convert(key, value, "bool")
+    if hint is int:
+        return _convert(key, value, "int")
+    if hint is str:
+        return _convert(key, value, "str")
+    if origin in (tuple, list, Sequence):
+        if not isinstance(value, list):
+            raise ScenarioError(key, value, "a list")
+        inner = args[0] if args else Any
+        items = [_coerce_to_hint(f"{key}[{i}]", v, inner) for i, v in enumerate(value)]
+        if origin is tuple and args and args[-1] is not Ellipsis and len(args) != len(items):
+            raise ScenarioError(key, value, f"a list of {len(args)} items")
+        return tuple(items)
+    return value
+
+
+def _controller(t: _Table) -> ControllerSpec:
+    kind = t.choice("type", CONTROLLER_TYPES, "backstepping")
+    options_cls = _controller_options_cls(t.key("type"), kind)
+    if options_cls is None:  # no controllers installed yet: keep the options unvalidated
+        return ControllerSpec(kind, tuple((k, v) for k, v in t.data.items() if k != "type"))
+    return ControllerSpec(kind, _dataclass_table(t, options_cls, skip=("type",)))
+
+
+def _controller_options_cls(key: str, kind: str):
+    try:
+        from orthosim.control import controller_options
+    except ImportError:
+        return None
+    try:
+        return controller_options(kind)
+    except (ValueError, KeyError) as exc:
+        raise ScenarioError(key, kind, f"a controller type the control package knows ({exc})") from None
+
+
+def _sensor_config_cls():
+    try:
+        from orthosim.control.sensors import SensorConfig
+    except ImportError:
+        return None
+    return SensorConfig
+
+
+def _sensors(t: _Table) -> tuple[tuple[str, Any], ...]:
+    cls = _sensor_config_cls()
+    if cls is None:
+        return tuple(t.data.items())
+    return _dataclass_table(t, cls)
+
+
+def _plant(t: _Table) -> tuple[tuple[str, Any], ...]:
+    from orthosim.actuator import CONFIG_KEYS, PneumaticParams
+
+    t.reject_unknown(CONFIG_KEYS)
+    values = {name: t.get(name, "floats" if name == "valve_area" else "float") for name in t.data}
+    for name, value in values.items():
+        try:
+            PneumaticParams().with_values(**{name: value})
+        except ValueError as exc:
+            raise ScenarioError(t.key(name), message=f"{t.key(name)}: {exc}") from None
+    return tuple(values.items())
+
+
+def _checks(t: _Table) -> tuple[tuple[str, float], ...]:
+    from orthosim.sims.metrics import CHECKABLE_METRICS
+
+    valid = [f"{m}_{bound}" for m in CHECKABLE_METRICS for bound in ("max", "min")]
+    t.reject_unknown(valid)
+    return tuple((name, t.get(name, "float")) for name in t.data)
+
+
+def validate(data: Mapping[str, Any], *, default_name: str = "scenario", source: str | None = None) -> Scenario:
+    """Turn a parsed TOML document into a `Scenario`; raises `ScenarioError` naming the key."""
+    try:
+        return _validate(data, default_name, source)
+    except ScenarioError as exc:
+        if source and exc.source is None:
+            raise ScenarioError(exc.key, exc.given, exc.expected, source=source,
+                                message=str(exc)) from None
+        raise
+
+
+def _validate(data: Mapping[str, Any], default_name: str, source: str | None) -> Scenario:
+    top = _Table(dict(data), "")
+    top.reject_unknown(_TOP_KEYS)
+    name = top.get("name", "str", default_name)
+    description = top.get("description", "str", "")
+    model = top.get("model", "str", "bench")
+    if not model.strip():
+        raise ScenarioError("model", model, "a built-in model name (" + ", ".join(BUILTIN_MODELS)
+                            + ") or a path to an MJCF file")
+    duration = top.get("duration_s", "float")
+    _positive_time("duration_s", duration)
+    seed = top.get("seed", "int", 0)
+    _range("seed", seed, 0 <= seed < 2**63, "an integer in [0, 2^63)")
+    rate = top.get("control_rate_hz", "float", 2000.0)
+    _range("control_rate_hz", rate, 10 <= rate <= 1e6, "a rate in [10, 1e6] Hz")
+    settle = top.get("settle_s", "float", 0.2)
+    _range("settle_s", settle, 0 <= settle <= 60, "a duration in [0, 60] s")
+    nyquist = rate / 2
+
+    metrics = top.sub("metrics")
+    metrics.reject_unknown(("transient_s",))
+    transient = metrics.get("transient_s", "float", 0.5)
+    _range("metrics.transient_s", transient, 0 <= transient < duration,
+           f"a time in [0, duration_s = {duration:g}) s")
+
+    reference = top.sub("reference")
+    reference.reject_unknown(("force", "stiffness"))
+    force = _force(reference.sub("force"), nyquist)
+    if force.kind == "chirp" and force.sweep_s is None:
+        force = dataclasses.replace(force, sweep_s=duration)
+    stiffness = _stiffness(reference.sub("stiffness"), nyquist)
+
+    orthosis = top.sub("orthosis")
+    orthosis.reject_unknown(("mode",))
+    mode = orthosis.choice("mode", ORTHOSIS_MODES, "active")
+
+    return Scenario(
+        name=name, description=description, duration_s=duration, model=model, seed=seed,
+        control_rate_hz=rate, settle_s=settle, transient_s=transient,
+        physics=_physics(top.sub("physics")), force=force, stiffness=stiffness,
+        load=_load(top.sub("load"), nyquist), controller=_controller(top.sub("controller")),
+        sensors=_sensors(top.sub("sensors")), orthosis_mode=mode, plant=_plant(top.sub("plant")),
+        checks=_checks(top.sub("checks")), source=source,
+    )
+
+
+# ----------------------------------------------------------------------------------------------------
+# Loading files, built-ins and overrides
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios (files in sims/scenarios/)."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def resolve(name_or_path: str | Path) -> Path:
+    """The TOML file of a built-in name or a path."""
+    text = str(name_or_path)
+    if text in builtin_names():
+        return SCENARIO_DIR / f"{text}.toml"
+    path = Path(text).expanduser()
+    if path.is_file():
+        return path
+    raise ScenarioError("scenario", text, "a built-in scenario (" + ", ".join(builtin_names())
+                        + ") or the path of an existing .toml file")
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """`key.path=value` → (["key", "path"], value). The value is a TOML literal (`10`, `"smc"`,
+    `[1, 2]`, `true`); anything that is not valid TOML is taken as a string, so that a shell-stripped
+    `controller.type=smc` works."""
+    if "=" not in text:
+        raise ScenarioError("--set", text, "KEY=VALUE with a dotted KEY, e.g. reference.force.amplitude_n=10")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    parts = key.split(".")
+    if not key or any(not p.strip() or not all(c.isalnum() or c in "_-" for c in p) for p in parts):
+        raise ScenarioError("--set", text, "KEY=VALUE with a dotted KEY of the scenario file, "
+                            "e.g. reference.force.amplitude_n=10")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return parts, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """A copy of a parsed TOML document with `key.path=value` overrides applied."""
+    import copy
+
+    data = copy.deepcopy(data)
+    for text in overrides:
+        parts, value = parse_override(text)
+        node = data
+        for i, part in enumerate(parts[:-1]):
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ScenarioError(".".join(parts[: i + 1]), child,
+                                    f"a table to set '{'.'.join(parts)}' in")
+            node = child
+        node[parts[-1]] = value
+    return data
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ScenarioError("scenario", str(path), f"a readable file ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ScenarioError("scenario", str(path), "a UTF-8 text file") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("scenario", message=f"{path}: malformed TOML: {exc}") from None
+
+
+def load_scenario(name_or_path: str | Path | None = None, overrides: Sequence[str] = ()) -> Scenario:
+    """Load a built-in scenario by name (None: the default one) or a TOML file, apply `--set`
+    overrides (`key.path=value`), validate. Raises `ScenarioError` naming the key."""
+    path = resolve(DEFAULT_SCENARIO if name_or_path is None else name_or_path)
+    data = apply_overrides(read_toml(path), overrides)
+    try:
+        return _validate(data, path.stem, str(path))
+    except ScenarioError as exc:
+        given = {".".join(parse_override(o)[0]): o for o in overrides}
+        hit = [o for k, o in given.items() if exc.key == k or exc.key.startswith(k + "[")
+               or exc.key.startswith(k + ".")]
+        source = f"--set {hit[0]}" if hit else str(path)
+        raise ScenarioError(exc.key, exc.given, exc.expected, source=source, message=str(exc)) from None
+
+
+def describe(name: str) -> str:
+    """The one-line description of a built-in scenario, without validating the rest."""
+    try:
+        data = read_toml(resolve(name))
+    except ScenarioError as exc:
+        return f"(unreadable: {exc})"
+    return str(data.get("description", "")).strip().splitlines()[0] if data.get("description") else ""

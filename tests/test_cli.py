@@ -1,0 +1,86 @@
+"""`orthosim run` / `orthosim list` as a user runs them (subprocess): outputs and exit codes 0 / 1 / 2."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from orthosim.sims.traces import TRACE_COLUMNS
+
+
+def orthosim(*args, cwd=None, timeout=120):
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.run([sys.executable, "-m", "orthosim.sims.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, env=env, timeout=timeout)
+
+
+def test_list_prints_every_builtin_with_its_description():
+    r = orthosim("list")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    for name in ("paper-fig4", "paper-fig4-moving", "force-sweep"):
+        row = next(line for line in lines if line.split()[0] == name)
+        assert len(row.split()) > 2  # a description follows
+    assert "(default)" in next(line for line in lines if line.startswith("paper-fig4 "))
+
+
+def test_run_writes_whole_files_and_exits_0(tmp_path):
+    out = tmp_path / "out"
+    r = orthosim("run", "paper-fig4", "--out", str(out), "--duration", "0.7", "--no-rrd")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "traces.csv"]  # no temp files left
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["scenario"] == "paper-fig4" and metrics["passed"] is True
+    lines = (out / "traces.csv").read_text().splitlines()
+    assert lines[0].split(",")[: len(TRACE_COLUMNS)] == list(TRACE_COLUMNS)
+    assert len(lines) == 1 + round((0.2 + 0.7) * 2000)  # header + one row per tick incl. settling
+    assert all(len(line.split(",")) == len(lines[0].split(",")) for line in lines[1:])
+    assert r.stderr == ""  # no progress bar when stderr is not a terminal
+    assert "paper-fig4" in r.stdout
+
+
+def test_run_without_scenario_runs_the_default(tmp_path):
+    r = orthosim("run", "--duration", "0.7", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "runs" / "paper-fig4" / "metrics.json").is_file()
+
+
+def test_failed_check_exits_1(tmp_path):
+    r = orthosim("run", "paper-fig4", "--out", str(tmp_path), "--duration", "0.7",
+                 "--set", "checks.force_rms_error_pct_max=0.0001")
+    assert r.returncode == 1, r.stderr
+    assert "FAILED" in r.stdout and "Traceback" not in r.stderr
+    assert json.loads((tmp_path / "metrics.json").read_text())["passed"] is False
+
+
+@pytest.mark.parametrize("args, named", [
+    (["run", "no-such-scenario"], "no-such-scenario"),
+    (["run", "--set", "reference.force.amplitude_n=-3"], "reference.force.amplitude_n"),
+    (["run", "--set", "reference.force.amplitud_n=3"], "reference.force.amplitude_n"),
+    (["run", "--set", "controller.type=lqr"], "controller.type"),
+    (["run", "--set", "novalue"], "KEY=VALUE"),
+    (["run", "--duration", "abc"], "--duration"),
+    (["run", "--duration", "-1"], "--duration"),
+    (["run", "--set", "duration_s=\"x\""], "duration_s"),
+    (["bogus"], "invalid choice"),
+])
+def test_bad_input_exits_2_with_a_message_naming_the_field(tmp_path, args, named):
+    r = orthosim(*args, cwd=tmp_path)
+    assert r.returncode == 2
+    assert named in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_malformed_scenario_file_exits_2(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration_s = 1\n[reference.force\n")
+    r = orthosim("run", str(bad), cwd=tmp_path)
+    assert r.returncode == 2 and "malformed TOML" in r.stderr and "Traceback" not in r.stderr
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text('duration_s = 1\n[reference.force]\namplitude_n = "8"\nfrequency_hz = 5\n')
+    r = orthosim("run", str(wrong), cwd=tmp_path)
+    assert r.returncode == 2 and "reference.force.amplitude_n" in r.stderr and "a number" in r.stderr
