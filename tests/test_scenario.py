@@ -39,10 +39,11 @@ def test_paper_fig4_is_the_papers_case():
     assert s.control_rate_hz == 2000 and s.controller.type == "backstepping"
 
 
-def test_force_sweep_covers_1_to_40_hz_within_its_duration():
+def test_force_sweep_covers_1_to_40_hz_and_beyond_within_its_duration():
     s = load_scenario("force-sweep")
     assert s.force.kind == "steps"
-    assert min(s.force.frequencies_hz) == 1 and max(s.force.frequencies_hz) == 40
+    assert min(s.force.frequencies_hz) == 1 and {20.0, 40.0} <= set(s.force.frequencies_hz)
+    assert max(s.force.frequencies_hz) >= 100  # the −3 dB bandwidth must lie inside the sweep
     assert s.force.steps_duration_s() <= s.duration_s
 
 
