@@ -5,8 +5,8 @@
     result.metrics["force_rms_error_pct"], result.traces["force_n"]
 
 `run_scenario(..., out_dir=DIR)` also writes DIR/traces.csv and DIR/metrics.json (each whole or not at
-all). The Rerun recording (DIR/recording.rrd) lands with the recording issue; until then none is written,
-with or without `rrd`.
+all), and the Rerun recording DIR/recording.rrd unless `rrd=False` (written to a partial name and
+renamed once its footer is written; see docs/recording.md).
 """
 
 from __future__ import annotations
@@ -78,7 +78,8 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
     the scenario's. `progress=True` shows a bar on a terminal's stderr (a callable `(k, n)` is called
     instead). `controller` / `sensors` replace the scenario's (stand-ins for tests and benchmarks).
     Raises `ScenarioError` (a ValueError naming the key) for bad input, `RunError` if the run cannot
-    be set up. With `out_dir`, writes traces.csv and metrics.json there, each atomically."""
+    be set up. With `out_dir`, writes traces.csv and metrics.json there, each atomically, and with `rrd`
+    the Rerun recording recording.rrd."""
     if isinstance(scenario_or_name, Scenario):
         if overrides:
             raise TypeError("overrides apply to scenario files: pass a name or a path, or use "
@@ -97,7 +98,8 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
         ProgressBar(scenario.name, scenario.settle_s + scenario.duration_s) if progress else None)
 
     t0 = time.perf_counter()
-    sim = simulate(scenario, controller=controller, sensors=sensors, progress=callback)
+    record_rrd = rrd and out_dir is not None
+    sim = simulate(scenario, controller=controller, sensors=sensors, progress=callback, poses=record_rrd)
     wall = time.perf_counter() - t0
     traces = from_simulation(sim)
     metrics = metrics_mod.compute(traces, scenario, stable=not sim.recording.unstable)
@@ -118,7 +120,11 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
     if out_dir is not None:
         out = Path(out_dir)
         _write_outputs(out, traces, metrics)
-        # recording.rrd: written by the recording issue; `rrd` is accepted and ignored until then.
+        if record_rrd:
+            from orthosim.sims.recording import write_recording
+
+            write_recording(out / "recording.rrd", sim.model, traces, sim.poses,
+                            scenario_name=scenario.name, seed=scenario.seed)
     return RunResult(traces, metrics, scenario, out)
 
 

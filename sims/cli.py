@@ -32,8 +32,10 @@ def _build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.add_parser("info", help="versions, plugin library and whether orthosim.pneumatic is registered")
     from orthosim.sims import commands  # `run` and `list` (sims/commands.py)
+    from orthosim.sims.view import add_view_subcommand  # `view` (sims/view.py)
 
     commands.add_subparsers(sub)
+    add_view_subcommand(sub)
     return parser
 
 
@@ -67,6 +69,10 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.command in commands.COMMANDS:
         return commands.dispatch(args)
+    if args.command == "view":
+        from orthosim.sims.view import cmd_view
+
+        return cmd_view(args)
     parser.error(f"unknown command {args.command!r}")
     return 2
 

@@ -5,8 +5,8 @@
 
 `run` with no SCENARIO runs the default built-in (`scenario.DEFAULT_SCENARIO`). It writes
 DIR/traces.csv and DIR/metrics.json (default DIR: runs/<scenario name>), each whole or not at all, and
-prints a short summary. DIR/recording.rrd lands with the recording issue: until then no recording is
-written and `--no-rrd` is accepted and changes nothing.
+prints a short summary; and the Rerun recording DIR/recording.rrd unless `--no-rrd`
+(docs/recording.md; `orthosim view DIR` opens it).
 
 Exit status: 0 success; 1 a check of the scenario's `[checks]` failed, the simulation went unstable, or
 the run could not be carried out (e.g. the plugin is not installed); 2 bad input (a malformed scenario
@@ -38,7 +38,7 @@ def add_subparsers(subparsers) -> None:
                      default=[], help="override a scenario key, e.g. --set reference.force.amplitude_n=10 "
                                       "controller.type=smc (value: a TOML literal; put SCENARIO first)")
     run.add_argument("--no-rrd", action="store_true",
-                     help="write no Rerun recording (none is written yet: the recording issue adds it)")
+                     help="write no Rerun recording (DIR/recording.rrd)")
     subparsers.add_parser("list", help="list the built-in scenarios",
                           description="List the built-in scenarios with their descriptions.")
 
@@ -123,5 +123,6 @@ def summary(result) -> str:
         value = "n/a" if c["value"] is None else f"{c['value']:.4g}"
         lines.append(f"  check {name} = {c['limit']}: {value} {'ok' if c['passed'] else 'FAILED'}")
     if result.out_dir is not None:
-        lines.append(f"  wrote {result.out_dir / 'traces.csv'}, {result.out_dir / 'metrics.json'}")
+        written = [result.out_dir / n for n in ("traces.csv", "metrics.json", "recording.rrd")]
+        lines.append("  wrote " + ", ".join(str(p) for p in written if p.exists()))
     return "\n".join(lines)

@@ -257,13 +257,15 @@ class Recording:
 
 def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, vent: bool = False,
              load_commands: np.ndarray | None = None,
-             progress: Callable[[int, int], None] | None = None) -> Recording:
+             progress: Callable[[int, int], None] | None = None, sampler=None) -> Recording:
     """Drive `plant` for len(refs.times_s) control ticks of `nstep` physics steps each.
 
     `controller.step(Measurement, Reference) -> ControlOutput` and `sensors.measure(time_s, pressure
     (B, 2), position (B,)) -> Measurement` are called once per tick. With `vent`, neither is used: both
     valves get −1. `load_commands` (T, B) is written to the load servo each tick. `progress(k, n)` is
-    called every ~0.5 % of the run. The plant must be reset already."""
+    called every ~0.5 % of the run. `sampler.maybe_record(time_s, data)` (a `recording.PoseSampler`)
+    sees the plant's MjData each tick right after `read`, when kinematics describe the tick's time.
+    The plant must be reset already."""
     n = len(refs.times_s)
     b = plant.batch_size
     rec = Recording(n, b)
@@ -274,8 +276,11 @@ def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, ve
     measure = None if vent else sensors.measure
     step = None if vent else controller.step
     times = refs.times_s.tolist()
+    sample = None if sampler is None else sampler.maybe_record
     for k in range(n):
         s = read()
+        if sample is not None:
+            sample(times[k], plant.data)
         if vent:
             meas, out = None, vent_out
         else:
@@ -313,6 +318,7 @@ class Simulation:
     model: mujoco.MjModel
     nstep: int
     scenario: Scenario
+    poses: object | None = None  # recording.PoseSampler with the 3D frames, when asked for
 
 
 def tick_times(scenario: Scenario) -> np.ndarray:
@@ -341,11 +347,12 @@ def make_controller_and_sensors(scenario: Scenario, params: PneumaticParams, bat
 
 
 def simulate(scenario: Scenario, *, controller=None, sensors=None,
-             progress: Callable[[int, int], None] | None = None) -> Simulation:
+             progress: Callable[[int, int], None] | None = None, poses: bool = False) -> Simulation:
     """Compile the scenario's model and run the closed loop (B = 1).
 
     `controller` / `sensors` default to the scenario's (from `orthosim.control`); tests and benchmarks may
-    pass stand-ins with the same methods."""
+    pass stand-ins with the same methods. With `poses`, body poses are sampled at the recording's
+    display rate for a Rerun recording."""
     model = build_model(scenario)
     nstep = steps_per_tick(model, scenario.control_rate_hz)
     plant = MujocoPlant(model)
@@ -367,9 +374,14 @@ def simulate(scenario: Scenario, *, controller=None, sensors=None,
         controller.reset(plant.batch_size)
     plant.reset(float(times[0]) if len(times) else 0.0, gauge, x0)
     loads = refs.load_position_m if plant.load_actuator is not None else None
+    sampler = None
+    if poses:
+        from orthosim.sims.recording import PoseSampler
+
+        sampler = PoseSampler(model, control_rate_hz=scenario.control_rate_hz, n_ticks=len(times))
     rec = run_loop(plant, controller, sensors, refs, nstep, vent=vent, load_commands=loads,
-                   progress=progress)
-    return Simulation(rec, refs, params, model, nstep, scenario)
+                   progress=progress, sampler=sampler)
+    return Simulation(rec, refs, params, model, nstep, scenario, sampler)
 
 
 def _check_load_range(scenario: Scenario, params: PneumaticParams) -> None:

@@ -1,0 +1,129 @@
+"""What writing the Rerun recording adds to the wall time of a 10 s paper-fig4 run (target: < 10 %).
+
+One run, measured in that run: `run_scenario("paper-fig4", duration_s=10, rrd=False)` with a
+`PoseSampler` hooked into the loop at the stage the loop reads the tick's state (`MujocoPlant.read`,
+after mj_step + mj_fwdPosition), exactly where the loop calls it once wired. Then, from the same run:
+
+- sampler cost: `maybe_record` replayed for the run's number of ticks on the final MjData (the same
+  per-call work as in the loop: an integer countdown, and every `every`-th call a copy);
+- import cost: the first `import rerun` (pyarrow and the native bindings), which only recording needs;
+- write cost: `write_recording` of the run's traces and the sampled poses to `recording.rrd`;
+
+ratio = (sampler + import + write) / (run wall time − sampler), i.e. recording time over the run without it.
+
+    python benchmarks/recording_overhead.py [--duration 10] [--display-rate 100] [--end-to-end]
+
+`--end-to-end` also times two whole `run_scenario` calls, rrd=True and rrd=False, once
+`run_scenario` writes DIR/recording.rrd itself (the loop engineer's wiring); until then it says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from orthosim.sims import loop as loop_mod
+from orthosim.sims import recording as R
+from orthosim.sims.api import run_scenario
+
+SCENARIO = "paper-fig4"
+
+
+def hooked_run(duration_s: float, display_rate_hz: float, out_dir: Path):
+    """run_scenario with a PoseSampler fed by MujocoPlant.read.
+
+    Returns (result, wall time, sampler, model, data)."""
+    holder: dict = {}
+    original_init, original_read = loop_mod.MujocoPlant.__init__, loop_mod.MujocoPlant.read
+
+    def init(self, model):
+        original_init(self, model)
+        holder["sampler"] = R.PoseSampler(model, display_rate_hz, holder["rate"])
+        holder["model"], holder["data"] = model, self.data
+
+    def read(self):
+        d = self.data
+        holder["sampler"].maybe_record(d.time, d)
+        return original_read(self)
+
+    from orthosim.sims.scenario import load_scenario
+
+    holder["rate"] = load_scenario(SCENARIO).control_rate_hz
+    loop_mod.MujocoPlant.__init__, loop_mod.MujocoPlant.read = init, read
+    try:
+        t0 = time.perf_counter()
+        result = run_scenario(SCENARIO, duration_s=duration_s, out_dir=out_dir, rrd=False)
+        wall = time.perf_counter() - t0
+    finally:
+        loop_mod.MujocoPlant.__init__, loop_mod.MujocoPlant.read = original_init, original_read
+    return result, wall, holder["sampler"], holder["model"], holder["data"]
+
+
+def sampler_cost(sampler: R.PoseSampler, model, data, n_ticks: int) -> float:
+    replay = R.PoseSampler(model, sampler.display_rate_hz, sampler.display_rate_hz * sampler.every,
+                           tendon=sampler.tendon_name)
+    t0 = time.perf_counter()
+    for _ in range(n_ticks):
+        replay.maybe_record(data.time, data)
+    return time.perf_counter() - t0
+
+
+def end_to_end(duration_s: float, tmp: Path) -> None:
+    walls = {}
+    for rrd in (False, True):
+        out = tmp / f"e2e-{rrd}"
+        t0 = time.perf_counter()
+        run_scenario(SCENARIO, duration_s=duration_s, out_dir=out, rrd=rrd)
+        walls[rrd] = time.perf_counter() - t0
+        if rrd and not (out / R.RECORDING_FILENAME).is_file():
+            print("end-to-end: run_scenario(rrd=True) wrote no recording.rrd yet (the loop does not "
+                  "call write_recording); skipped")
+            return
+    print(f"end-to-end (two runs, noisier): rrd=True {walls[True]:.2f} s, rrd=False {walls[False]:.2f} s, "
+          f"ratio {walls[True] / walls[False] - 1:+.1%}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds (default 10)")
+    ap.add_argument("--display-rate", type=float, default=R.DEFAULT_DISPLAY_RATE_HZ,
+                    help="3D frame rate, Hz (default %(default)s)")
+    ap.add_argument("--end-to-end", action="store_true", help="also time rrd=True vs rrd=False runs")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        result, wall, sampler, model, data = hooked_run(args.duration, args.display_rate, tmp)
+        n_ticks = len(result.traces)
+        t_sample = sampler_cost(sampler, model, data, n_ticks)
+        t0 = time.perf_counter()
+        import rerun  # noqa: F401 - first import (pyarrow, native bindings): part of the recording's cost
+
+        t_import = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        path = R.write_recording(tmp / R.RECORDING_FILENAME, model, result.traces, sampler,
+                                 scenario_name=SCENARIO, seed=result.scenario.seed)
+        t_write = time.perf_counter() - t0
+        size_mb = path.stat().st_size / 1e6
+        base = wall - t_sample
+        ratio = (t_sample + t_import + t_write) / base
+        cols = sum(1 for c in result.traces.names if c != "time_s")
+        print(f"{SCENARIO}, {args.duration:g} s (+ settle), {n_ticks} ticks, {cols} signal columns, "
+              f"{sampler.n} 3D frames at {sampler.display_rate_hz:.1f} Hz, {model.nbody} bodies")
+        print(f"run wall time without recording: {base:.3f} s")
+        print(f"pose sampling in the loop:        {t_sample * 1e3:.1f} ms "
+              f"({t_sample / n_ticks * 1e6:.2f} µs per tick)")
+        print(f"import rerun (first time):        {t_import * 1e3:.1f} ms")
+        print(f"write_recording:                  {t_write * 1e3:.1f} ms ({size_mb:.2f} MB)")
+        print(f"recording overhead ratio: {ratio:.4f} ({ratio:.2%} of the run; target < 10 %) "
+              f"-> {'PASS' if ratio < 0.10 else 'FAIL'}")
+        np.testing.assert_equal(sampler.n, -(-n_ticks // sampler.every))
+        if args.end_to_end:
+            end_to_end(args.duration, tmp)
+
+
+if __name__ == "__main__":
+    main()
