@@ -149,7 +149,11 @@ def test_csv_round_trip_and_atomic_outputs(tmp_path):
     back = Traces.read_csv(tmp_path / "out" / "traces.csv")
     assert back.names == r.traces.names
     assert np.allclose(back.as_array(), r.traces.as_array(), rtol=1e-9, equal_nan=True)
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["metrics.json", "traces.csv"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        "metrics.json", "recording.rrd", "traces.csv"]  # whole files only: no partial names left
+    run_scenario(s, out_dir=tmp_path / "bare", rrd=False, controller=ConstantController(),
+                 sensors=PassThroughSensors())
+    assert sorted(p.name for p in (tmp_path / "bare").iterdir()) == ["metrics.json", "traces.csv"]
 
 
 # ----------------------------------------------------------------------------------------------------
