@@ -24,24 +24,18 @@ from __future__ import annotations
 
 import functools
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 
-from orthosim.actuator import (
-    PneumaticParams,
-    Thermo,
-    chamber_volume_rates,
-    chamber_volumes,
-    flow_function,
-    flow_function_partials,
-    pressure_rate,
-    valve_area,
-    valve_area_derivative,
-    valve_mass_flow,
-)
-from orthosim.control.desired import DesiredPressureMap
-from orthosim.control.observer import SpoolObserver
+from orthosim.actuator import PneumaticParams, Thermo, flow_function, valve_area
+from orthosim.actuator import kernels as _k
+from orthosim.actuator.model import kernel_constants
+from orthosim.control import desired as _desired
+from orthosim.control import observer as _observer
+from orthosim.control.desired import DesiredPressureMap, desired_one
+from orthosim.control.observer import SpoolObserver, spool_update
 from orthosim.control.types import ControlOutput, Measurement, Reference
 
 
@@ -101,9 +95,14 @@ def validate_options(opts: object, nonnegative: tuple[str, ...] = (), positive: 
 # Equation groups (all arrays broadcast; (B, 2) in the controller)
 
 
+# The equation groups below are plain numpy functions (arrays broadcast) that the compiled kernels also
+# call on floats (`jitable`): one source for both.
+
+
+@_k.jitable
 def sat(y, phi):
     """Saturation within a boundary layer, eq. 33: y/φ inside |y| ≤ φ, sgn(y) outside."""
-    return np.clip(y / phi, -1.0, 1.0)  # eq. 33
+    return np.minimum(np.maximum(y / phi, -1.0), 1.0)  # eq. 33 (= np.clip, which numba lacks for floats)
 
 
 def flow_branch(params: PneumaticParams, pressure_pa, requested_rate_pa_s, mu_floor_fraction: float):
@@ -111,19 +110,37 @@ def flow_branch(params: PneumaticParams, pressure_pa, requested_rate_pa_s, mu_fl
 
     Returns (µ, ∂µ/∂P, floored): µ floored at `mu_floor_fraction` of the sonic µ at the upstream
     pressure (µ → 0 as P → Psupply while filling or P → Patm while exhausting); ∂µ/∂P is 0 where floored.
+    Arrays broadcast (the element loop of `flow_branch_one`).
     """
-    sup = params.supply
+    c = kernel_constants(params)
+    mu, dmu, floored = _k.broadcast_call(_flow_branch_loop, (c.supply, c.flow, _sonic_flux_per_pa(params),
+                                                             float(mu_floor_fraction)),
+                                         3, pressure_pa, requested_rate_pa_s)
+    return mu, dmu, np.asarray(floored) != 0
+
+
+@_k.jit
+def flow_branch_one(supply, flow, sonic_flux_per_pa, pressure_pa, requested_rate_pa_s, mu_floor_fraction):
+    """`flow_branch` for one chamber (floats): (µ, ∂µ/∂P, floored)."""
+    ps, patm = supply
     fill = requested_rate_pa_s >= 0.0
     p = np.maximum(pressure_pa, 0.0)
-    p_up = np.where(fill, sup.supply_pressure, np.maximum(p, sup.atm_pressure))
-    p_down = np.where(fill, p, sup.atm_pressure)
-    d_up, d_down = flow_function_partials(params, p_up, p_down)
+    p_up = ps if fill else np.maximum(p, patm)
+    p_down = p if fill else patm
+    d_up, d_down = _k.flow_function_partials(flow, p_up, p_down)
     # eq. 14 is homogeneous of degree 1 in (Pu, Pd): µ = Pu·∂µ/∂Pu + Pd·∂µ/∂Pd (one evaluation, not two)
     mu = p_up * d_up + np.minimum(p_down, p_up) * d_down  # eq. 14, 19
-    dmu_dp = np.where(fill, d_down, d_up)
-    floor = mu_floor_fraction * _sonic_flux_per_pa(params) * p_up
+    dmu_dp = d_down if fill else d_up
+    floor = mu_floor_fraction * sonic_flux_per_pa * p_up
     floored = mu < floor
-    return np.maximum(mu, floor), np.where(floored, 0.0, dmu_dp), floored
+    return np.maximum(mu, floor), (0.0 if floored else dmu_dp), floored
+
+
+@_k.jit
+def _flow_branch_loop(supply, flow, sonic, frac, p, w, mu, dmu, floored):
+    for i in range(p.shape[0]):
+        mu[i], dmu[i], f = flow_branch_one(supply, flow, sonic, p[i], w[i], frac)
+        floored[i] = 1.0 if f else 0.0
 
 
 @functools.lru_cache(maxsize=16)
@@ -132,6 +149,7 @@ def _sonic_flux_per_pa(params: PneumaticParams) -> float:
     return float(flow_function(params, 1.0, 0.0))
 
 
+@_k.jitable
 def requested_rate(pd_rate_pa_s, e1_pa, s1_pa, pressure_pa, volume_m3, volume_rate_m3_s,
                    lambda_1_s, eta_1_pa_s, phi_1_pa, alpha_volume):
     """w: the pressure rate the valve flow must produce, the bracket of eq. 23 (Pa/s)."""
@@ -139,16 +157,19 @@ def requested_rate(pd_rate_pa_s, e1_pa, s1_pa, pressure_pa, volume_m3, volume_ra
             + alpha_volume * pressure_pa * volume_rate_m3_s / volume_m3)  # eq. 23
 
 
+@_k.jitable
 def virtual_area(requested_rate_pa_s, volume_m3, mu, rt, alpha):
     """β = V·w/(R·T·α·µ), the valve area that makes eq. 20 track Pd (eq. 23), m² (signed: + supply)."""
     return volume_m3 * requested_rate_pa_s / (rt * alpha * mu)  # eq. 23
 
 
+@_k.jitable
 def area_error(area_m2, beta_m2):
     """e2 = Av(ẑ) − β (eq. 25), m²."""
     return area_m2 - beta_m2  # eq. 25
 
 
+@_k.jitable
 def virtual_area_rate(beta_m2, requested_rate_pa_s, requested_rate_dot, volume_m3, volume_rate_m3_s,
                       mu, mu_rate, rt, alpha):
     """β̇, the exact time derivative of eq. 23 (eq. 32), m²/s:
@@ -157,6 +178,7 @@ def virtual_area_rate(beta_m2, requested_rate_pa_s, requested_rate_dot, volume_m
             - beta_m2 * mu_rate / mu)  # eq. 32
 
 
+@_k.jitable
 def valve_command(z, area_slope_m2, beta_rate_m2_s, e2_m2, s1_pa, mu, volume_m3, rt, alpha, valve_tau_s,
                   eta_2_m2_s, phi_2_m2, cross_weight_m4_pa2):
     """u = z + τv/(∂Av/∂z)·(β̇ − η2·sat(e2/φ2) − w×·s1·R·T·α·µ/V) (eq. 28); ∂Av/∂z already floored."""
@@ -169,12 +191,107 @@ def valve_command(z, area_slope_m2, beta_rate_m2_s, e2_m2, s1_pa, mu, volume_m3,
 # The controller
 
 
+as_batch = _k.as_batch
+
+
+def step_inputs(batch_size: int, measurement: Measurement, reference: Reference) -> tuple:
+    """The ten per-tick input arrays of the controller kernels: P (B, 2), xp, ẋp, ẍp, Fd, Ḟd, F̈d, Kd, K̇d,
+    K̈d (B,)."""
+    s1, s2 = (batch_size,), (batch_size, 2)
+    m, r = measurement, reference
+    return (as_batch(m.pressure_pa, s2, "measurement.pressure_pa"),
+            as_batch(m.position_m, s1, "measurement.position_m"),
+            as_batch(m.velocity_m_s, s1, "measurement.velocity_m_s"),
+            as_batch(m.acceleration_m_s2, s1, "measurement.acceleration_m_s2"),
+            as_batch(r.force_n, s1, "reference.force_n"),
+            as_batch(r.force_rate_n_s, s1, "reference.force_rate_n_s"),
+            as_batch(r.force_accel_n_s2, s1, "reference.force_accel_n_s2"),
+            as_batch(r.stiffness_n_m, s1, "reference.stiffness_n_m"),
+            as_batch(r.stiffness_rate_n_m_s, s1, "reference.stiffness_rate_n_m_s"),
+            as_batch(r.stiffness_accel_n_m_s2, s1, "reference.stiffness_accel_n_m_s2"))
+
+
+#: Rows of the backstepping diagnostics array (B, 2 per row).
+DIAGNOSTICS = ("e1", "s1", "beta", "e2", "z_hat", "mu_floored", "beta_limited")
+
+
+def _make_step_kernel(digest: str):
+    @_k.jit
+    def backstepping_step(mc, dc, g, p, x, xd, xdd, f, fr, fa, k, kr, ka, integral, z, u, pd, clipped, diag):
+        """One tick for B cylinders × 2 chambers. mc: model constants (`kernels.constants_array`), dc:
+        `DesiredPressureMap.constants`, g: gains (`BacksteppingController._gains`). Updates `integral` and
+        `z` in place; writes u, pd (B, 2), clipped (B,), diag (7, B, 2) rows `DIAGNOSTICS`."""
+        digest  # noqa: B018  part of numba's cache key: sources of every inlined file
+        cyl, coeffs, flow, supply, rt, thermo = _k.unpack_constants(mc)
+        lam, eta_1, phi_1, eta_2, phi_2, w_cross = g[0], g[1], g[2], g[3], g[4], g[5]
+        slope_floor, mu_frac, lim, dt, tau, area_max = g[6], g[7], g[8], g[9], g[10], g[11]
+        sonic, decay, alpha_in, alpha_out, alpha_volume = g[12], g[13], g[14], g[15], g[16]
+        for b in range(p.shape[0]):
+            pad, pbd, rad, rbd, acd, bcd, cl, _ = desired_one(dc, f[b], fr[b], fa[b], k[b], kr[b], ka[b],
+                                                              x[b], xd[b], xdd[b])
+            clipped[b] = cl
+            va, vb = _k.chamber_volumes(cyl, x[b])
+            dva, dvb = _k.chamber_volume_rates(cyl, x[b], xd[b])
+            ddva, ddvb = _k.chamber_volume_rates(cyl, x[b], xdd[b])  # V̈ = ±A·ẍ (same end-stop rule)
+            for c in range(2):
+                if c == 0:
+                    vol, vol_d, vol_dd, p_des, p_des_rate, p_des_accel = va, dva, ddva, pad, rad, acd
+                else:
+                    vol, vol_d, vol_dd, p_des, p_des_rate, p_des_accel = vb, dvb, ddvb, pbd, rbd, bcd
+                pc = p[b, c]
+                pd[b, c] = p_des
+                # step 1: e1, s1 (eq. 21), requested rate and virtual area (eq. 23)
+                e1 = pc - p_des  # eq. 21
+                integ = np.minimum(np.maximum(integral[b, c] + e1 * dt, -lim), lim)
+                integral[b, c] = integ
+                s1 = e1 + lam * integ  # eq. 21
+                w = requested_rate(p_des_rate, e1, s1, pc, vol, vol_d, lam, eta_1, phi_1, alpha_volume)
+                mu, dmu_dp, mu_floored = flow_branch_one(supply, flow, sonic, pc, w, mu_frac)
+                alpha = alpha_in if w >= 0.0 else alpha_out
+                beta = virtual_area(w, vol, mu, rt, alpha)  # eq. 23
+                beta_limited = np.abs(beta) > area_max
+                beta = np.minimum(np.maximum(beta, -area_max), area_max)
+                # model pressure rate at the estimated spool (eq. 18), for ė1, µ̇ and ẇ
+                zc = z[b, c]
+                mdot, _ = _k.valve_mass_flow(supply, coeffs, flow, pc, zc)  # eq. 13
+                p_rate = _k.pressure_rate(rt, thermo, pc, vol, vol_d, mdot)  # eq. 1, controller's α
+                e1_rate = p_rate - p_des_rate
+                s1_rate = e1_rate + lam * e1
+                inside = np.abs(s1) < phi_1
+                w_rate = (p_des_accel - lam * e1_rate - (eta_1 / phi_1 * s1_rate if inside else 0.0)
+                          + alpha_volume * (p_rate * vol_d + pc * vol_dd - pc * vol_d * vol_d / vol) / vol)
+                beta_rate = virtual_area_rate(beta, w, w_rate, vol, vol_d, mu, dmu_dp * p_rate, rt, alpha)
+                if beta_limited:
+                    beta_rate = 0.0  # eq. 32
+                # step 2: area error (eq. 25) and valve command (eq. 28)
+                e2 = area_error(_k.valve_area(coeffs, zc), beta)  # eq. 25
+                slope = np.maximum(_k.valve_area_derivative(coeffs, zc), slope_floor)
+                uc = valve_command(zc, slope, beta_rate, e2, s1, mu, vol, rt, alpha, tau, eta_2, phi_2,
+                                   w_cross)  # eq. 28
+                uc = np.minimum(np.maximum(uc, -1.0), 1.0)
+                u[b, c] = uc
+                z[b, c] = spool_update(zc, uc, decay)  # observer, eq. 12
+                diag[0, b, c] = e1
+                diag[1, b, c] = s1
+                diag[2, b, c] = beta
+                diag[3, b, c] = e2
+                diag[4, b, c] = zc
+                diag[5, b, c] = 1.0 if mu_floored else 0.0
+                diag[6, b, c] = 1.0 if beta_limited else 0.0
+
+    return backstepping_step
+
+
+_step_kernel = _make_step_kernel(_k.sources_digest(_k, _desired, _observer, sys.modules[__name__]))
+
+
 class BacksteppingController:
     """Backstepping-SMC force/stiffness controller (implements `orthosim.control.types.Controller`).
 
     `params` is the plant's nominal parameter set; the controller replaces its α's by the options'.
     `diagnostics` holds the last tick's internal signals (B, 2) for traces: e1, s1, beta, e2, z_hat,
-    mu_floored, beta_limited.
+    mu_floored, beta_limited. A tick is one compiled kernel (`backstepping_step`) over batch × chamber;
+    `step` returns fresh output arrays every tick, the integrator and the observer's ẑ are updated in place.
     """
 
     def __init__(self, params: PneumaticParams, dt_s: float, options: BacksteppingOptions | None = None,
@@ -191,63 +308,39 @@ class BacksteppingController:
         self.area_max = float(valve_area(params, 1.0))
         self.desired = DesiredPressureMap(params, opts.pressure_margin_pa)
         self.observer = SpoolObserver(self.tau, dt_s, batch_size)
+        o = opts
+        lim = o.integral_limit_pa / o.lambda_1_s if o.lambda_1_s > 0 else np.inf
+        self._model_constants = _k.constants_array(kernel_constants(self.model))
+        self._gains = np.array([o.lambda_1_s, o.eta_1_pa_s, o.phi_1_pa, o.eta_2_m2_s, o.phi_2_m2,
+                                o.cross_weight_m4_pa2, o.area_slope_floor_m2, o.mu_floor_fraction, lim,
+                                dt_s, self.tau, self.area_max, _sonic_flux_per_pa(self.model),
+                                self.observer.decay, o.alpha_in, o.alpha_out, o.alpha_volume])
         self.reset(batch_size)
 
     def reset(self, batch_size: int) -> None:
         self.batch_size = batch_size
         self.integral = np.zeros((batch_size, 2))  # ∫e1 dt per chamber (eq. 21), Pa·s
         self.observer.reset(batch_size)
-        self.diagnostics: dict[str, np.ndarray] = {}
+        self._diag = None
+
+    @property
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """The last tick's e1, s1 (Pa), beta, e2 (m²), z_hat, mu_floored, beta_limited (bool), each (B, 2)."""
+        d = self._diag
+        if d is None:
+            return {}
+        out = {name: d[i] for i, name in enumerate(DIAGNOSTICS)}
+        out["mu_floored"] = d[5] != 0
+        out["beta_limited"] = d[6] != 0
+        return out
 
     def step(self, measurement: Measurement, reference: Reference) -> ControlOutput:
-        o, m = self.options, self.model
-        p = measurement.pressure_pa
-        x = measurement.position_m
-        xd = measurement.velocity_m_s
-        xdd = measurement.acceleration_m_s2
-        des = self.desired(reference.force_n, reference.force_rate_n_s, reference.force_accel_n_s2,
-                           reference.stiffness_n_m, reference.stiffness_rate_n_m_s,
-                           reference.stiffness_accel_n_m_s2, x, xd, xdd)
-        va, vb = chamber_volumes(m, x)
-        dva, dvb = chamber_volume_rates(m, x, xd)
-        ddva, ddvb = chamber_volume_rates(m, x, xdd)  # V̈ = ±A·ẍ (same end-stop rule)
-        vol = np.stack((va, vb), axis=-1)
-        vol_d = np.stack((dva, dvb), axis=-1)
-        vol_dd = np.stack((ddva, ddvb), axis=-1)
-
-        # step 1: e1, s1 (eq. 21), requested rate and virtual area (eq. 23)
-        e1 = p - des.pressure_pa  # eq. 21
-        lim = o.integral_limit_pa / o.lambda_1_s if o.lambda_1_s > 0 else np.inf
-        self.integral = np.clip(self.integral + e1 * self.dt_s, -lim, lim)
-        s1 = e1 + o.lambda_1_s * self.integral  # eq. 21
-        w = requested_rate(des.rate_pa_s, e1, s1, p, vol, vol_d, o.lambda_1_s, o.eta_1_pa_s, o.phi_1_pa,
-                           o.alpha_volume)
-        mu, dmu_dp, mu_floored = flow_branch(m, p, w, o.mu_floor_fraction)
-        alpha = np.where(w >= 0.0, o.alpha_in, o.alpha_out)
-        beta = virtual_area(w, vol, mu, self.rt, alpha)  # eq. 23
-        beta_limited = np.abs(beta) > self.area_max
-        beta = np.clip(beta, -self.area_max, self.area_max)
-
-        # model pressure rate at the estimated spool (eq. 18), for ė1, µ̇ and ẇ
-        z = self.observer.z
-        mdot, _ = valve_mass_flow(m, p, z)  # eq. 13
-        p_rate = pressure_rate(m, p, vol, vol_d, mdot)  # eq. 1 with the controller's α
-        e1_rate = p_rate - des.rate_pa_s
-        s1_rate = e1_rate + o.lambda_1_s * e1
-        inside = np.abs(s1) < o.phi_1_pa
-        w_rate = (des.accel_pa_s2 - o.lambda_1_s * e1_rate
-                  - np.where(inside, o.eta_1_pa_s / o.phi_1_pa * s1_rate, 0.0)
-                  + o.alpha_volume * (p_rate * vol_d + p * vol_dd - p * vol_d * vol_d / vol) / vol)
-        beta_rate = virtual_area_rate(beta, w, w_rate, vol, vol_d, mu, dmu_dp * p_rate, self.rt, alpha)
-        beta_rate = np.where(beta_limited, 0.0, beta_rate)  # eq. 32
-
-        # step 2: area error (eq. 25) and valve command (eq. 28)
-        e2 = area_error(valve_area(m, z), beta)  # eq. 25
-        slope = np.maximum(valve_area_derivative(m, z), o.area_slope_floor_m2)
-        u = valve_command(z, slope, beta_rate, e2, s1, mu, vol, self.rt, alpha, self.tau, o.eta_2_m2_s,
-                          o.phi_2_m2, o.cross_weight_m4_pa2)  # eq. 28
-        u = np.clip(u, -1.0, 1.0)
-        self.observer.update(u)
-        self.diagnostics = dict(e1=e1, s1=s1, beta=beta, e2=e2, z_hat=z, mu_floored=mu_floored,
-                                beta_limited=beta_limited)
-        return ControlOutput(valve_command=u, pressure_desired_pa=des.pressure_pa, clipped=des.clipped)
+        b = self.batch_size
+        u, pd = np.empty((b, 2)), np.empty((b, 2))
+        clipped = np.empty(b, dtype=bool)
+        diag = np.empty((len(DIAGNOSTICS), b, 2))
+        z = self.observer.z = as_batch(self.observer.z, (b, 2), "observer.z")
+        _step_kernel(self._model_constants, self.desired.constants, self._gains,
+                     *step_inputs(b, measurement, reference), self.integral, z, u, pd, clipped, diag)
+        self._diag = diag
+        return ControlOutput(valve_command=u, pressure_desired_pa=pd, clipped=clipped)

@@ -13,13 +13,19 @@ backstepping controller (the Python reference with the controller's α, default 
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 
-from orthosim.actuator import PneumaticParams, chamber_volume_rates, chamber_volumes, unsigned_valve_area
-from orthosim.control.backstepping import flow_branch, requested_rate, validate_options, virtual_area
-from orthosim.control.desired import DesiredPressureMap
+from orthosim.actuator import PneumaticParams, unsigned_valve_area
+from orthosim.actuator import kernels as _k
+from orthosim.actuator.model import kernel_constants
+from orthosim.control import backstepping as _backstepping
+from orthosim.control import desired as _desired
+from orthosim.control.backstepping import (_sonic_flux_per_pa, flow_branch_one, requested_rate,
+                                           step_inputs, validate_options, virtual_area)
+from orthosim.control.desired import DesiredPressureMap, desired_one
 from orthosim.control.types import ControlOutput, Measurement, Reference
 
 # ----------------------------------------------------------------------------------------------------
@@ -58,8 +64,44 @@ def inverse_area_table(params: PneumaticParams, points: int = 2001):
     return area, s
 
 
+def _make_smc_kernel(digest: str):
+    @_k.jit
+    def smc_step(mc, dc, g, area_table, s_table, p, x, xd, xdd, f, fr, fa, k, kr, ka, integral, u, pd,
+                 clipped):
+        """One tick of the valve-blind SMC for B cylinders × 2 chambers; `integral` updated in place."""
+        digest  # noqa: B018  part of numba's cache key: sources of every inlined file
+        cyl, coeffs, flow, supply, rt, thermo = _k.unpack_constants(mc)
+        lam, eta, phi, mu_frac, lim, dt, sonic = g[0], g[1], g[2], g[3], g[4], g[5], g[6]
+        alpha_in, alpha_out, alpha_volume = g[7], g[8], g[9]
+        for b in range(p.shape[0]):
+            pad, pbd, rad, rbd, _, _, cl, _ = desired_one(dc, f[b], fr[b], fa[b], k[b], kr[b], ka[b],
+                                                          x[b], xd[b], xdd[b])
+            clipped[b] = cl
+            va, vb = _k.chamber_volumes(cyl, x[b])
+            dva, dvb = _k.chamber_volume_rates(cyl, x[b], xd[b])
+            for c in range(2):
+                if c == 0:
+                    vol, vol_d, p_des, p_des_rate = va, dva, pad, rad
+                else:
+                    vol, vol_d, p_des, p_des_rate = vb, dvb, pbd, rbd
+                pc = p[b, c]
+                pd[b, c] = p_des
+                e = pc - p_des
+                integ = np.minimum(np.maximum(integral[b, c] + e * dt, -lim), lim)
+                integral[b, c] = integ
+                s = e + lam * integ
+                w = requested_rate(p_des_rate, e, s, pc, vol, vol_d, lam, eta, phi, alpha_volume)
+                mu, _, _ = flow_branch_one(supply, flow, sonic, pc, w, mu_frac)
+                alpha = alpha_in if w >= 0.0 else alpha_out
+                area = virtual_area(w, vol, mu, rt, alpha)  # required area, eq. 23
+                u[b, c] = np.sign(area) * np.interp(np.abs(area), area_table, s_table)  # z = Av⁻¹(A), u = z
+
+    return smc_step
+
+
 class ValveBlindSMC:
-    """Shen & Goldfarb-style SMC: β of eq. 23 through the inverse static area curve, u = Av⁻¹(β)."""
+    """Shen & Goldfarb-style SMC: β of eq. 23 through the inverse static area curve, u = Av⁻¹(β).
+    A tick is one compiled kernel (`smc_step`) over batch × chamber."""
 
     def __init__(self, params: PneumaticParams, dt_s: float, options: SMCOptions | None = None,
                  batch_size: int = 1):
@@ -73,32 +115,24 @@ class ValveBlindSMC:
         self.rt = params.gas.gas_constant * params.gas.temperature
         self.area_table, self.s_table = inverse_area_table(params)
         self.desired = DesiredPressureMap(params, opts.pressure_margin_pa)
+        o = opts
+        lim = o.integral_limit_pa / o.lambda_1_s if o.lambda_1_s > 0 else np.inf
+        self._model_constants = _k.constants_array(kernel_constants(self.model))
+        self._gains = np.array([o.lambda_1_s, o.eta_pa_s, o.phi_pa, o.mu_floor_fraction, lim, dt_s,
+                                _sonic_flux_per_pa(self.model), o.alpha_in, o.alpha_out, o.alpha_volume])
         self.reset(batch_size)
 
     def reset(self, batch_size: int) -> None:
+        self.batch_size = batch_size
         self.integral = np.zeros((batch_size, 2))
 
     def step(self, measurement: Measurement, reference: Reference) -> ControlOutput:
-        o, m = self.options, self.model
-        p, x, xd = measurement.pressure_pa, measurement.position_m, measurement.velocity_m_s
-        des = self.desired(reference.force_n, reference.force_rate_n_s, reference.force_accel_n_s2,
-                           reference.stiffness_n_m, reference.stiffness_rate_n_m_s,
-                           reference.stiffness_accel_n_m_s2, x, xd, measurement.acceleration_m_s2)
-        va, vb = chamber_volumes(m, x)
-        dva, dvb = chamber_volume_rates(m, x, xd)
-        vol = np.stack((va, vb), axis=-1)
-        vol_d = np.stack((dva, dvb), axis=-1)
-        e = p - des.pressure_pa
-        lim = o.integral_limit_pa / o.lambda_1_s if o.lambda_1_s > 0 else np.inf
-        self.integral = np.clip(self.integral + e * self.dt_s, -lim, lim)
-        s = e + o.lambda_1_s * self.integral
-        w = requested_rate(des.rate_pa_s, e, s, p, vol, vol_d, o.lambda_1_s, o.eta_pa_s, o.phi_pa,
-                           o.alpha_volume)
-        mu, _, _ = flow_branch(m, p, w, o.mu_floor_fraction)
-        alpha = np.where(w >= 0.0, o.alpha_in, o.alpha_out)
-        area = virtual_area(w, vol, mu, self.rt, alpha)  # required area, eq. 23
-        u = np.sign(area) * np.interp(np.abs(area), self.area_table, self.s_table)  # z = Av⁻¹(A), u = z
-        return ControlOutput(valve_command=u, pressure_desired_pa=des.pressure_pa, clipped=des.clipped)
+        b = self.batch_size
+        u, pd = np.empty((b, 2)), np.empty((b, 2))
+        clipped = np.empty(b, dtype=bool)
+        _smc_kernel(self._model_constants, self.desired.constants, self._gains, self.area_table,
+                    self.s_table, *step_inputs(b, measurement, reference), self.integral, u, pd, clipped)
+        return ControlOutput(valve_command=u, pressure_desired_pa=pd, clipped=clipped)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -117,9 +151,34 @@ class PIOptions:
         validate_options(self, nonnegative=("kp_per_pa", "ki_per_pa_s", "pressure_margin_pa"))
 
 
+def _make_pi_kernel(digest: str):
+    @_k.jit
+    def pi_step(dc, g, p, x, xd, xdd, f, fr, fa, k, kr, ka, integral, u, pd, clipped):
+        """One tick of the PI loops for B cylinders × 2 chambers; `integral` updated in place."""
+        digest  # noqa: B018  part of numba's cache key: sources of every inlined file
+        kp, ki, dt = g[0], g[1], g[2]
+        for b in range(p.shape[0]):
+            pad, pbd, _, _, _, _, cl, _ = desired_one(dc, f[b], fr[b], fa[b], k[b], kr[b], ka[b],
+                                                      x[b], xd[b], xdd[b])
+            clipped[b] = cl
+            for c in range(2):
+                p_des = pad if c == 0 else pbd
+                pd[b, c] = p_des
+                e = p_des - p[b, c]
+                trial = integral[b, c] + e * dt
+                raw = kp * e + ki * trial
+                windup = np.abs(raw) > 1.0 and np.sign(raw) == np.sign(e)  # conditional integration
+                if not windup:
+                    integral[b, c] = trial
+                u[b, c] = np.minimum(np.maximum(kp * e + ki * integral[b, c], -1.0), 1.0)
+
+    return pi_step
+
+
 class PIPressureController:
     """PI per chamber with conditional-integration anti-windup (the integrator holds while the command
-    is saturated and the error would drive it further into saturation)."""
+    is saturated and the error would drive it further into saturation). A tick is one compiled kernel
+    (`pi_step`) over batch × chamber."""
 
     def __init__(self, params: PneumaticParams, dt_s: float, options: PIOptions | None = None,
                  batch_size: int = 1):
@@ -129,21 +188,22 @@ class PIPressureController:
         self.params = params
         self.dt_s = dt_s
         self.desired = DesiredPressureMap(params, self.options.pressure_margin_pa)
+        self._gains = np.array([self.options.kp_per_pa, self.options.ki_per_pa_s, dt_s])
         self.reset(batch_size)
 
     def reset(self, batch_size: int) -> None:
+        self.batch_size = batch_size
         self.integral = np.zeros((batch_size, 2))  # ∫(Pd − P)dt, Pa·s
 
     def step(self, measurement: Measurement, reference: Reference) -> ControlOutput:
-        o = self.options
-        des = self.desired(reference.force_n, reference.force_rate_n_s, reference.force_accel_n_s2,
-                           reference.stiffness_n_m, reference.stiffness_rate_n_m_s,
-                           reference.stiffness_accel_n_m_s2, measurement.position_m,
-                           measurement.velocity_m_s, measurement.acceleration_m_s2)
-        e = des.pressure_pa - measurement.pressure_pa
-        trial = self.integral + e * self.dt_s
-        raw = o.kp_per_pa * e + o.ki_per_pa_s * trial
-        windup = (np.abs(raw) > 1.0) & (np.sign(raw) == np.sign(e))
-        self.integral = np.where(windup, self.integral, trial)
-        u = np.clip(o.kp_per_pa * e + o.ki_per_pa_s * self.integral, -1.0, 1.0)
-        return ControlOutput(valve_command=u, pressure_desired_pa=des.pressure_pa, clipped=des.clipped)
+        b = self.batch_size
+        u, pd = np.empty((b, 2)), np.empty((b, 2))
+        clipped = np.empty(b, dtype=bool)
+        _pi_kernel(self.desired.constants, self._gains, *step_inputs(b, measurement, reference),
+                   self.integral, u, pd, clipped)
+        return ControlOutput(valve_command=u, pressure_desired_pa=pd, clipped=clipped)
+
+
+_DIGEST = _k.sources_digest(_k, _desired, _backstepping, sys.modules[__name__])
+_smc_kernel = _make_smc_kernel(_DIGEST)
+_pi_kernel = _make_pi_kernel(_DIGEST)

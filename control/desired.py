@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from orthosim.actuator import PneumaticParams, force, stiffness
+from orthosim.actuator import kernels as _k
 
 
 @dataclass
@@ -52,7 +53,9 @@ class DesiredPressures:
 
 
 class DesiredPressureMap:
-    """Precomputed constants of eq. 17 for one parameter set; `__call__` is the lean per-tick path."""
+    """Precomputed constants of eq. 17 for one parameter set; `__call__` is the vectorised path (numpy
+    arrays in and out, broadcast), `constants` feeds the compiled kernel `desired_one` that the
+    controllers' kernels call per batch member."""
 
     def __init__(self, params: PneumaticParams, margin_pa: float = 0.0):
         cyl, sup = params.cylinder, params.supply
@@ -69,50 +72,76 @@ class DesiredPressureMap:
         self.g_min = self.aa * self.p_min - self.ab * self.p_max
         self.g_max = self.aa * self.p_max - self.ab * self.p_min
         self.inv_area = np.array([1.0 / self.aa, 1.0 / self.ab])
+        #: the kernel's constants, in the order `desired_one` unpacks them
+        self.constants = np.array([self.half_stroke, self.la0, self.lb0, self.inv_s, self.patm_ar,
+                                   self.g_min, self.g_max, self.aa, self.ab, self.p_min, self.p_max,
+                                   self.inv_area[0], self.inv_area[1]])
 
     def __call__(self, force_n, force_rate, force_accel, stiffness_n_m, stiffness_rate,
                  stiffness_accel, xp_m, xp_dot_m_s, xp_ddot_m_s2) -> DesiredPressures:
-        x = np.clip(xp_m, -self.half_stroke, self.half_stroke)
-        inside = np.abs(xp_m) < self.half_stroke  # at an end-stop x̂ is constant
-        v = np.where(inside, xp_dot_m_s, 0.0)
-        acc = np.where(inside, xp_ddot_m_s2, 0.0)
-        la = self.la0 + x
-        lb = self.lb0 - x
-        lab = la * lb
-        lab_d = v * (lb - la)  # d(la·lb)/dt
-        lab_dd = acc * (lb - la) - 2.0 * v * v
-        g = force_n + self.patm_ar
-        # eq. 17 (unprojected) and its derivatives, chamber b only; qa = qb + G
-        qb = (lab * stiffness_n_m - lb * g) * self.inv_s
-        qb_d = (lab_d * stiffness_n_m + lab * stiffness_rate + v * g - lb * force_rate) * self.inv_s
-        qb_dd = (lab_dd * stiffness_n_m + 2.0 * lab_d * stiffness_rate + lab * stiffness_accel
-                 + acc * g + 2.0 * v * force_rate - lb * force_accel) * self.inv_s
-        # projection, step 1: force
-        gc = np.clip(g, self.g_min, self.g_max)
-        force_ok = gc == g
-        # step 2: stiffness along the force line
-        lo_b = self.ab * self.p_min  # Pb >= Pmin
-        lo_a = self.aa * self.p_min - gc  # Pa >= Pmin
-        hi_b = self.ab * self.p_max
-        hi_a = self.aa * self.p_max - gc
-        lo = np.maximum(lo_b, lo_a)
-        hi = np.minimum(hi_b, hi_a)
-        qbc = np.minimum(np.maximum(qb, lo), hi)  # lo <= hi whenever G is reachable
-        free = qbc == qb
-        # derivatives of the tracked piece: bound on Pb → q̇b = 0; bound on Pa → q̇a = 0 → q̇b = −Ġ
-        on_a = ~free & np.where(qb < lo, lo_a >= lo_b, hi_a <= hi_b)
-        gd = np.where(force_ok, force_rate, 0.0)
-        gdd = np.where(force_ok, force_accel, 0.0)
-        qb_d = np.where(free, qb_d, np.where(on_a, -gd, 0.0))
-        qb_dd = np.where(free, qb_dd, np.where(on_a, -gdd, 0.0))
-        qb_d = np.where(force_ok, qb_d, 0.0)
-        qb_dd = np.where(force_ok, qb_dd, 0.0)
-        q = np.stack((qbc + gc, qbc), axis=-1)
-        q_d = np.stack((qb_d + gd, qb_d), axis=-1)
-        q_dd = np.stack((qb_dd + gdd, qb_dd), axis=-1)
-        inv = self.inv_area
-        clipped = ~(force_ok & free)
-        return DesiredPressures(q * inv, q_d * inv, q_dd * inv, clipped, ~force_ok)
+        pa, pb, ra, rb, aa, ab, clipped, force_clipped = _k.broadcast_call(
+            _desired_loop, (self.constants,), 8, force_n, force_rate, force_accel, stiffness_n_m,
+            stiffness_rate, stiffness_accel, xp_m, xp_dot_m_s, xp_ddot_m_s2)
+        return DesiredPressures(np.stack((pa, pb), axis=-1), np.stack((ra, rb), axis=-1),
+                                np.stack((aa, ab), axis=-1), np.asarray(clipped) != 0,
+                                np.asarray(force_clipped) != 0)
+
+
+@_k.jit
+def desired_one(c, force_n, force_rate, force_accel, stiffness_n_m, stiffness_rate, stiffness_accel,
+                xp_m, xp_dot_m_s, xp_ddot_m_s2):
+    """Eq. 17 with projection for one cylinder (floats; `c` = `DesiredPressureMap.constants`):
+    (Pad, Pbd, Ṗad, Ṗbd, P̈ad, P̈bd, clipped, force_clipped), Pa, Pa/s, Pa/s²."""
+    half, la0, lb0, inv_s, patm_ar = c[0], c[1], c[2], c[3], c[4]
+    g_min, g_max, aa, ab, p_min, p_max, inv_aa, inv_ab = c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[12]
+    x = np.minimum(np.maximum(xp_m, -half), half)
+    inside = np.abs(xp_m) < half  # at an end-stop x̂ is constant
+    v = xp_dot_m_s if inside else 0.0
+    acc = xp_ddot_m_s2 if inside else 0.0
+    la = la0 + x
+    lb = lb0 - x
+    lab = la * lb
+    lab_d = v * (lb - la)  # d(la·lb)/dt
+    lab_dd = acc * (lb - la) - 2.0 * v * v
+    g = force_n + patm_ar
+    # eq. 17 (unprojected) and its derivatives, chamber b only; qa = qb + G
+    qb = (lab * stiffness_n_m - lb * g) * inv_s
+    qb_d = (lab_d * stiffness_n_m + lab * stiffness_rate + v * g - lb * force_rate) * inv_s
+    qb_dd = (lab_dd * stiffness_n_m + 2.0 * lab_d * stiffness_rate + lab * stiffness_accel
+             + acc * g + 2.0 * v * force_rate - lb * force_accel) * inv_s
+    # projection, step 1: force
+    gc = np.minimum(np.maximum(g, g_min), g_max)
+    force_ok = gc == g
+    # step 2: stiffness along the force line
+    lo_b = ab * p_min  # Pb >= Pmin
+    lo_a = aa * p_min - gc  # Pa >= Pmin
+    hi_b = ab * p_max
+    hi_a = aa * p_max - gc
+    lo = np.maximum(lo_b, lo_a)
+    hi = np.minimum(hi_b, hi_a)
+    qbc = np.minimum(np.maximum(qb, lo), hi)  # lo <= hi whenever G is reachable
+    free = qbc == qb
+    # derivatives of the tracked piece: bound on Pb → q̇b = 0; bound on Pa → q̇a = 0 → q̇b = −Ġ
+    on_a = (not free) and ((lo_a >= lo_b) if qb < lo else (hi_a <= hi_b))
+    gd = force_rate if force_ok else 0.0
+    gdd = force_accel if force_ok else 0.0
+    if not free:
+        qb_d = -gd if on_a else 0.0
+        qb_dd = -gdd if on_a else 0.0
+    if not force_ok:
+        qb_d = 0.0
+        qb_dd = 0.0
+    return ((qbc + gc) * inv_aa, qbc * inv_ab, (qb_d + gd) * inv_aa, qb_d * inv_ab,
+            (qb_dd + gdd) * inv_aa, qb_dd * inv_ab, not (force_ok and free), not force_ok)
+
+
+@_k.jit
+def _desired_loop(c, f, fr, fa, k, kr, ka, x, xd, xdd, pa, pb, ra, rb, aa, ab, clipped, force_clipped):
+    for i in range(f.shape[0]):
+        (pa[i], pb[i], ra[i], rb[i], aa[i], ab[i], cl, fc) = desired_one(
+            c, f[i], fr[i], fa[i], k[i], kr[i], ka[i], x[i], xd[i], xdd[i])
+        clipped[i] = 1.0 if cl else 0.0
+        force_clipped[i] = 1.0 if fc else 0.0
 
 
 def desired_pressures(params: PneumaticParams, force_n, stiffness_n_m, xp_m, *, force_rate_n_s=0.0,

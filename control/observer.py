@@ -17,6 +17,16 @@ import math
 
 import numpy as np
 
+from orthosim.actuator.kernels import jitable
+
+
+@jitable
+def spool_update(z, command, decay):
+    """z⁺ = u + (z − u)·exp(−dt/τv) with u = clip(command, −1, 1) (eq. 12 exact under ZOH; `decay` is
+    exp(−dt/τv)). Arrays or floats (also called inside the compiled controller kernels)."""
+    u = np.minimum(np.maximum(command, -1.0), 1.0)
+    return u + (z - u) * decay  # eq. 12, exact under ZOH
+
 
 class SpoolObserver:
     """Open-loop eq. 12 observer for a (B, 2) batch of spools [a, b]."""
@@ -34,6 +44,5 @@ class SpoolObserver:
 
     def update(self, command) -> np.ndarray:
         """Advance one control period with the held command (B, 2); returns the new estimate."""
-        u = np.clip(command, -1.0, 1.0)
-        self.z = u + (self.z - u) * self.decay  # eq. 12, exact under ZOH
+        self.z = spool_update(self.z, np.asarray(command, dtype=float), self.decay)
         return self.z

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from orthosim.actuator import kernels as _k
 from orthosim.control.types import Measurement
 
 _ESTIMATORS = ("kalman",)
@@ -96,8 +97,39 @@ def kalman_gain(dt_s: float, jerk_psd: float, measurement_var: float):
     return f, k[:, 0]
 
 
+@_k.jit
+def _adc(value, noise, quantum, lo, hi):
+    """true + noise, rounded to the ADC step (half to even, as np.round) when quantum > 0, clipped to the
+    sensor's range."""
+    v = value + noise
+    if quantum > 0:
+        v = np.rint(v / quantum) * quantum
+    return np.minimum(np.maximum(v, lo), hi)  # full scale of the sensor
+
+
+@_k.jit
+def _measure_kernel(c, a, gain, p_true, x_true, noise_p, noise_x, first, state, p, x, v, acc):
+    """One sample for B cylinders. c = (pressure quantum, min, max, position quantum, min, max); a (3, 3)
+    and gain (3,): the estimator's row form x⁺ = x·a + y·gain; `state` (B, 3) updated in place (set to
+    [x, 0, 0] when `first`)."""
+    for b in range(p_true.shape[0]):
+        for j in range(2):
+            p[b, j] = _adc(p_true[b, j], noise_p[b, j], c[0], c[1], c[2])
+        xb = _adc(x_true[b], noise_x[b], c[3], c[4], c[5])
+        x[b] = xb
+        if first:
+            state[b, 0], state[b, 1], state[b, 2] = xb, 0.0, 0.0
+        else:
+            s0, s1, s2 = state[b, 0], state[b, 1], state[b, 2]
+            for j in range(3):
+                state[b, j] = (s0 * a[0, j] + s1 * a[1, j] + s2 * a[2, j]) + xb * gain[j]
+        v[b] = state[b, 1]
+        acc[b] = state[b, 2]
+
+
 class SensorSuite:
-    """Noisy, quantised sensors and the piston-rate estimator for a batch of B cylinders."""
+    """Noisy, quantised sensors and the piston-rate estimator for a batch of B cylinders. Noise comes
+    from numpy's generator in blocks; the rest of a sample is one compiled kernel over the batch."""
 
     def __init__(self, config: SensorConfig, dt_s: float, batch_size: int = 1, seed: int | None = 0):
         if not dt_s > 0:
@@ -109,7 +141,10 @@ class SensorSuite:
         self.transition, self.gain = kalman_gain(dt_s, c.estimator_jerk_psd, var)
         # row-vector form of predict + update: x⁺ = x·Fᵀ(I − h·Kᵀ) + y·Kᵀ
         h = np.array([1.0, 0.0, 0.0])
-        self._a = self.transition.T @ (np.eye(3) - np.outer(h, self.gain))
+        self._a = np.ascontiguousarray(self.transition.T @ (np.eye(3) - np.outer(h, self.gain)))
+        self._gain = np.ascontiguousarray(self.gain, dtype=float)
+        self._adc = np.array([c.pressure_quantum_pa, c.pressure_min_pa, c.pressure_max_pa,
+                              c.position_quantum_m, c.position_min_m, c.position_max_m])
         self._rng = np.random.default_rng(seed)
         self._block_p = np.zeros((0, batch_size, 2))
         self._block_x = np.zeros((0, batch_size))
@@ -135,23 +170,17 @@ class SensorSuite:
 
     def measure(self, time_s: float, pressure_pa, position_m) -> Measurement:
         """One sample: true absolute pressures (B, 2) and piston position (B,) → `Measurement`."""
-        c = self.config
         noise_p, noise_x = self._noise()
-        p = np.asarray(pressure_pa, dtype=float) + noise_p
-        if c.pressure_quantum_pa > 0:
-            p = np.round(p / c.pressure_quantum_pa) * c.pressure_quantum_pa
-        p = np.clip(p, c.pressure_min_pa, c.pressure_max_pa)  # full scale of the sensor
-        x = np.asarray(position_m, dtype=float) + noise_x
-        if c.position_quantum_m > 0:
-            x = np.round(x / c.position_quantum_m) * c.position_quantum_m
-        x = np.clip(x, c.position_min_m, c.position_max_m)
-        if self._state is None:
-            self._state = np.zeros((len(x), 3))
-            self._state[:, 0] = x
-        else:
-            self._state = self._state @ self._a + x[:, None] * self.gain
-        s = self._state
-        return Measurement(time_s, p, x, s[:, 1].copy(), s[:, 2].copy())
+        b = self.batch_size
+        p = np.empty((b, 2))
+        x, v, acc = np.empty(b), np.empty(b), np.empty(b)
+        first = self._state is None
+        if first:
+            self._state = np.zeros((b, 3))
+        _measure_kernel(self._adc, self._a, self._gain, _k.as_batch(pressure_pa, (b, 2), "pressure_pa"),
+                        _k.as_batch(position_m, (b,), "position_m"), noise_p, noise_x, first, self._state,
+                        p, x, v, acc)
+        return Measurement(time_s, p, x, v, acc)
 
     def estimator_response(self, frequency_hz):
         """Exact steady-state response of the estimator to a sinusoidal position at `frequency_hz`:
