@@ -32,10 +32,12 @@ def _build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.add_parser("info", help="versions, plugin library and whether orthosim.pneumatic is registered")
     from orthosim.sims import commands  # `run` and `list` (sims/commands.py)
+    from orthosim.sims.check import add_check_subcommand  # `check` (sims/check.py)
     from orthosim.sims.view import add_view_subcommand  # `view` (sims/view.py)
 
     commands.add_subparsers(sub)
     add_view_subcommand(sub)
+    add_check_subcommand(sub)
     return parser
 
 
@@ -73,6 +75,10 @@ def main(argv: list[str] | None = None) -> int:
         from orthosim.sims.view import cmd_view
 
         return cmd_view(args)
+    if args.command == "check":
+        from orthosim.sims.check import cmd_check
+
+        return cmd_check(args)
     parser.error(f"unknown command {args.command!r}")
     return 2
 
