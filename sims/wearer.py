@@ -236,8 +236,8 @@ def read_csv_columns(path, columns, *, base_dir=None) -> dict[str, np.ndarray]:
     bad = np.flatnonzero(np.diff(t) <= 0)
     if len(bad):
         lineno = lines[bad[0] + 2][0]
-        raise ValueError(f"{file}: line {lineno}, column '{columns[0]}' = {t[bad[0] + 1]!r}: time must be "
-                         f"strictly increasing (previous row {t[bad[0]]!r})")
+        raise ValueError(f"{file}: line {lineno}, column '{columns[0]}' = {float(t[bad[0] + 1])!r}: time must be "
+                         f"strictly increasing (previous row {float(t[bad[0]])!r})")
     return data
 
 

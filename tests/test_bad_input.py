@@ -405,8 +405,6 @@ def test_csv_replay_errors_name_the_problem(text, named):
 
 
 @needs_csv
-@pytest.mark.xfail(reason="sims/wearer.py prints numpy scalars as np.float64(0.4) in the non-monotonic-time "
-                          "message (numpy 2 repr); fix: format with float() / :g", strict=False)
 def test_csv_replay_time_message_shows_plain_numbers():
     with pytest.raises(ValueError) as info:
         read_csv_columns(csv_file("time_s,torque_nm\n0,0.1\n0.5,0.2\n0.4,0.3\n"), ("time_s", "torque_nm"))
