@@ -71,7 +71,8 @@ class ProgressBar:
 def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_dir: str | Path | None = None,
                  duration_s: float | None = None, overrides: Sequence[str] = (),
                  progress: bool | Callable[[int, int], None] = False, rrd: bool = True,
-                 controller=None, sensors=None) -> RunResult:
+                 controller=None, sensors=None, baseline: "str | Path | Traces | RunResult | None" = None
+                 ) -> RunResult:
     """Run a scenario (a `Scenario`, a built-in name, a TOML path, or None for the default built-in).
 
     `overrides` are `key.path=value` strings as for `--set` (names/paths only); `duration_s` replaces
@@ -79,7 +80,13 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
     instead). `controller` / `sensors` replace the scenario's (stand-ins for tests and benchmarks).
     Raises `ScenarioError` (a ValueError naming the key) for bad input, `RunError` if the run cannot
     be set up. With `out_dir`, writes traces.csv and metrics.json there, each atomically, and with `rrd`
-    the Rerun recording recording.rrd."""
+    the Rerun recording recording.rrd.
+
+    Tremor scenarios (a model with a wearer) also get the tremor metrics against a baseline:
+    `baseline` = a run folder (with traces.csv), its `Traces` or `RunResult`, or "none"; by default the
+    scenario's `baseline` key decides ("auto": the same scenario and seed with `orthosis.mode = "off"`
+    is run first — with `out_dir` it is written to DIR/baseline/ — unless this run is itself off, when
+    it is its own baseline)."""
     if isinstance(scenario_or_name, Scenario):
         if overrides:
             raise TypeError("overrides apply to scenario files: pass a name or a path, or use "
@@ -94,15 +101,41 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
 
             raise ScenarioError("--duration", duration_s, f"a duration longer than metrics.transient_s "
                                 f"({scenario.transient_s:g} s)")
+        if scenario.has_wearer and scenario.lock_on_s + 0.5 > scenario.duration_s:
+            from orthosim.sims.scenario import ScenarioError
+
+            raise ScenarioError("--duration", duration_s, f"a duration at least 0.5 s longer than "
+                                f"metrics.lock_on_s ({scenario.lock_on_s:g} s)")
     callback = progress if callable(progress) else (
         ProgressBar(scenario.name, scenario.settle_s + scenario.duration_s) if progress else None)
+
+    base_traces, base_source, base_result = None, None, None
+    if scenario.has_wearer:
+        base_traces, base_source, base_result = _baseline(scenario, baseline, out_dir, progress)
 
     t0 = time.perf_counter()
     record_rrd = rrd and out_dir is not None
     sim = simulate(scenario, controller=controller, sensors=sensors, progress=callback, poses=record_rrd)
     wall = time.perf_counter() - t0
-    traces = from_simulation(sim)
+    traces = simulation_traces(sim)
     metrics = metrics_mod.compute(traces, scenario, stable=not sim.recording.unstable)
+    if scenario.has_wearer:
+        from orthosim.sims import tremor_metrics
+
+        if base_source == "self":
+            base_traces = traces
+        try:
+            metrics.update(tremor_metrics.compute(traces, scenario, base_traces))
+        except ValueError as exc:
+            from orthosim.sims.scenario import ScenarioError
+
+            raise ScenarioError("baseline", message=f"baseline {base_source}: {exc}") from None
+        metrics["baseline"] = base_source
+        if base_result is not None:
+            metrics["baseline_run"] = {k: base_result.metrics.get(k) for k in (
+                "tremor_amplitude_deg", "voluntary_error_deg", "resistance_n_rms", "estimator_lock_on_s",
+                "estimator_lag_ms")}
+        metrics_mod.apply_checks(metrics, scenario, stable=not sim.recording.unstable)
     simulated = len(traces) * scenario.control_dt_s
     metrics["run"] = {
         "wall_time_s": wall,
@@ -126,6 +159,48 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
             write_recording(out / "recording.rrd", sim.model, traces, sim.poses,
                             scenario_name=scenario.name, seed=scenario.seed)
     return RunResult(traces, metrics, scenario, out)
+
+
+def simulation_traces(sim) -> Traces:
+    """Traces of a simulation; wearer runs add the voluntary/tremor columns (`loop.wearer_columns`)."""
+    traces = from_simulation(sim)
+    if getattr(sim, "wearer", None) is None:
+        return traces
+    from orthosim.sims.loop import wearer_columns
+
+    cols = dict(traces.columns)
+    cols.update(wearer_columns(sim))
+    return Traces(cols)
+
+
+def _baseline(scenario: Scenario, baseline, out_dir, progress):
+    """(traces, description, RunResult or None) of the baseline; ("self") when the run is its own."""
+    if baseline is None:
+        baseline = scenario.baseline
+    if isinstance(baseline, RunResult):
+        return baseline.traces, "given", baseline
+    if isinstance(baseline, Traces):
+        return baseline, "given", None
+    text = str(baseline)
+    if text == "none":
+        return None, None, None
+    if text == "auto":
+        if scenario.orthosis_mode == "off":
+            return None, "self", None
+        off = dataclasses.replace(scenario, orthosis_mode="off", baseline="none", checks=())
+        sub = None if out_dir is None else Path(out_dir) / "baseline"
+        cb = progress if callable(progress) else (
+            ProgressBar(f"{scenario.name} (baseline, orthosis off)", off.settle_s + off.duration_s)
+            if progress else None)
+        result = run_scenario(off, out_dir=sub, rrd=False, progress=cb or False)
+        return result.traces, "auto (same scenario and seed, orthosis.mode = off)", result
+    path = Path(text).expanduser()
+    csv = path / "traces.csv" if path.is_dir() else path
+    if not csv.is_file():
+        from orthosim.sims.scenario import ScenarioError
+
+        raise ScenarioError("baseline", text, '"auto", "none" or a run folder containing traces.csv')
+    return Traces.read_csv(csv), str(path), None
 
 
 def _write_outputs(out: Path, traces: Traces, metrics: dict[str, Any]) -> None:
@@ -157,7 +232,7 @@ def _integrator_name(model) -> str:
 def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
     """The validated scenario as plain data (stored in metrics.json for provenance)."""
     d = dataclasses.asdict(scenario)
-    for key in ("sensors", "plant", "checks"):
+    for key in ("sensors", "plant", "checks", "tremor", "voluntary", "estimator_options"):
         d[key] = dict(d[key])
     d["controller"]["options"] = dict(d["controller"]["options"])
     return d

@@ -39,6 +39,10 @@ def add_subparsers(subparsers) -> None:
                                       "controller.type=smc (value: a TOML literal; put SCENARIO first)")
     run.add_argument("--no-rrd", action="store_true",
                      help="write no Rerun recording (DIR/recording.rrd)")
+    run.add_argument("--baseline", metavar="DIR",
+                     help="tremor scenarios: the orthosis-off run to compare against (a folder with "
+                          "traces.csv), or 'none'; default: run it (same scenario and seed, "
+                          "orthosis.mode = off) into DIR/baseline/")
     subparsers.add_parser("list", help="list the built-in scenarios",
                           description="List the built-in scenarios with their descriptions.")
 
@@ -81,7 +85,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario, args.overrides)
         out = args.out if args.out is not None else Path("runs") / scenario.name
         result = run_scenario(scenario, out_dir=out, duration_s=args.duration, progress=True,
-                              rrd=not args.no_rrd)
+                              rrd=not args.no_rrd, baseline=args.baseline)
     except ScenarioError as exc:
         _error("run", str(exc))
         return 2
@@ -108,8 +112,20 @@ def summary(result) -> str:
              + f"; {m['run']['real_time_factor']:.1f}x real time"]
     if not m["stable"]:
         lines.append("  UNSTABLE: MuJoCo reported divergence or the state became non-finite")
-    lines.append(f"  force error {fmt('force_rms_error_n', ' N')} RMS ({fmt('force_rms_error_pct', ' %')}), "
-                 f"stiffness error {fmt('stiffness_rms_error_n_per_mm', ' N/mm')} RMS")
+    if "tremor_amplitude_deg" in m:
+        lines.append(f"  strategy {m.get('strategy') or 'none (orthosis off)'}, estimator {m.get('estimator')}; "
+                     f"baseline: {m.get('baseline') or 'none'}")
+        lines.append(f"  tremor reduction {fmt('tremor_reduction_fundamental_db', ' dB')} at the fundamental, "
+                     f"{fmt('tremor_reduction_harmonic2_db', ' dB')} at the 2nd harmonic, "
+                     f"{fmt('tremor_reduction_band_db', ' dB')} over 3-12 Hz "
+                     f"(tremor {fmt('tremor_amplitude_deg', '°')} RMS vs {fmt('tremor_amplitude_baseline_deg', '°')})")
+        lines.append(f"  resistance to voluntary motion {fmt('resistance_n_rms', ' N')} RMS; voluntary error "
+                     f"{fmt('voluntary_error_deg', '°')} vs {fmt('voluntary_error_baseline_deg', '°')} without "
+                     f"the orthosis; estimator lock-on {fmt('estimator_lock_on_s', ' s')}, "
+                     f"lag {fmt('estimator_lag_ms', ' ms')}")
+    else:
+        lines.append(f"  force error {fmt('force_rms_error_n', ' N')} RMS ({fmt('force_rms_error_pct', ' %')}), "
+                     f"stiffness error {fmt('stiffness_rms_error_n_per_mm', ' N/mm')} RMS")
     if m.get("force_amplitude_ratio") is not None:
         lines.append(f"  force at {m['force_frequency_hz']:g} Hz: amplitude ratio "
                      f"{fmt('force_amplitude_ratio', '', 4)}, phase lag {fmt('force_phase_lag_deg', '°')}")
@@ -123,6 +139,6 @@ def summary(result) -> str:
         value = "n/a" if c["value"] is None else f"{c['value']:.4g}"
         lines.append(f"  check {name} = {c['limit']}: {value} {'ok' if c['passed'] else 'FAILED'}")
     if result.out_dir is not None:
-        written = [result.out_dir / n for n in ("traces.csv", "metrics.json", "recording.rrd")]
+        written = [result.out_dir / n for n in ("traces.csv", "metrics.json", "recording.rrd", "baseline")]
         lines.append("  wrote " + ", ".join(str(p) for p in written if p.exists()))
     return "\n".join(lines)

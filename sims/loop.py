@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -142,8 +143,8 @@ class MujocoPlant:
         m = self.model
         if self.load_actuator is not None and m.actuator_trntype[self.load_actuator] == mujoco.mjtTrn.mjTRN_JOINT:
             return int(m.actuator_trnid[self.load_actuator, 0])
-        candidates = [j for j in range(m.njnt) if m.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE,
-                                                                    mujoco.mjtJoint.mjJNT_SLIDE)]
+        kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        candidates = [j for j in range(m.njnt) if int(m.jnt_type[j]) in kinds]
         if not candidates:
             raise RunError("the model has no hinge or slide joint for the cylinder to drive")
         d = mujoco.MjData(m)
@@ -319,6 +320,7 @@ class Simulation:
     nstep: int
     scenario: Scenario
     poses: object | None = None  # recording.PoseSampler with the 3D frames, when asked for
+    wearer: "WearerRun | None" = None  # wearer models: voluntary/tremor inputs and estimator outputs
 
 
 def tick_times(scenario: Scenario) -> np.ndarray:
@@ -354,6 +356,9 @@ def simulate(scenario: Scenario, *, controller=None, sensors=None,
     pass stand-ins with the same methods. With `poses`, body poses are sampled at the recording's
     display rate for a Rerun recording."""
     model = build_model(scenario)
+    if scenario.has_wearer:
+        return simulate_wearer(scenario, model, controller=controller, sensors=sensors,
+                               progress=progress, poses=poses)
     nstep = steps_per_tick(model, scenario.control_rate_hz)
     plant = MujocoPlant(model)
     params = PneumaticParams.from_model(model, 0)
@@ -384,6 +389,304 @@ def simulate(scenario: Scenario, *, controller=None, sensors=None,
     return Simulation(rec, refs, params, model, nstep, scenario, sampler)
 
 
+# ----------------------------------------------------------------------------------------------------
+# The wearer's arm (models with muscles and a tremor generator: forearm_orthosis)
+
+WEARER_ACTUATORS = ("elbow_muscle", "wrist_muscle", "tremor")
+
+
+class ForearmPlant(MujocoPlant):
+    """`MujocoPlant` for a model that carries the wearer: besides the valves, `apply` writes the wearer's
+    actuators each tick — elbow and wrist muscle targets (rad) and the tremor torque (N·m) — as one (B, 3)
+    array in `WEARER_ACTUATORS` order. The driven joint is the wrist (the joint the tendon moves most)."""
+
+    def __init__(self, model: mujoco.MjModel):
+        super().__init__(model)
+        ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in WEARER_ACTUATORS]
+        missing = [n for n, i in zip(WEARER_ACTUATORS, ids) if i < 0]
+        if missing:
+            raise RunError(f"the model has no wearer actuator(s) {', '.join(missing)} "
+                           f"(expected {', '.join(WEARER_ACTUATORS)}; see models/README.md)")
+        self.wearer_actuators = np.array(ids)
+        self.muscle_joints = np.array([int(model.actuator_trnid[i, 0]) for i in ids[:2]])
+
+    def reset(self, time_s: float, gauge_pressure_pa: np.ndarray, joint_position: np.ndarray,
+              wearer_ctrl: np.ndarray | None = None, qpos: np.ndarray | None = None) -> None:
+        """As `MujocoPlant.reset`; `qpos` (nq,) sets the whole posture, `wearer_ctrl` (B, 3) the muscles."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.time = time_s
+        d.act[self.pressure_idx] = gauge_pressure_pa[0]
+        if qpos is not None:
+            d.qpos[:] = qpos
+        d.qpos[self.qpos_adr] = joint_position[0]
+        if wearer_ctrl is not None:
+            d.ctrl[self.wearer_actuators] = wearer_ctrl[0]
+        mujoco.mj_forward(m, d)
+
+    def apply(self, valve_command: np.ndarray, wearer_ctrl: np.ndarray | None) -> None:
+        d = self.data
+        d.ctrl[self.chambers] = valve_command[0]
+        if wearer_ctrl is not None:
+            d.ctrl[self.wearer_actuators] = wearer_ctrl[0]
+
+
+@dataclass
+class ArmGeometry:
+    """Lookup tables from the model (elbow at its posture): wrist angle ↔ piston position xp, the
+    cylinder's moment arm, and the muscle targets that hold a wrist angle against gravity and the
+    passive joint springs. Grids are monotone in the wrist angle (models/README.md)."""
+
+    wrist_rad: np.ndarray  # (G,)
+    xp_m: np.ndarray  # (G,) piston position at each wrist angle
+    moment_arm_m: np.ndarray  # (G,) ∂L/∂q
+    wrist_target_rad: np.ndarray  # (G,) wrist muscle target that makes the angle a static equilibrium
+    elbow_target_rad: np.ndarray  # (G,) elbow muscle target that holds the elbow at `elbow_rad`
+    elbow_rad: float = 0.0
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel, plant: ForearmPlant, elbow_rad: float = 0.0,
+                   points: int = 361) -> "ArmGeometry":
+        m = model
+        d = mujoco.MjData(m)
+        wrist_j = plant.joint
+        elbow_j = next(int(j) for j in plant.muscle_joints if j != wrist_j)
+        lo, hi = m.jnt_range[wrist_j]
+        q = np.linspace(lo, hi, points)
+        xp, arm, tw, te = (np.zeros(points) for _ in range(4))
+        kp = {}
+        for a, j in zip(plant.wearer_actuators[:2], plant.muscle_joints):
+            kp[int(j)] = float(m.actuator_gainprm[a, 0])
+        wq, eq = int(m.jnt_qposadr[wrist_j]), int(m.jnt_qposadr[elbow_j])
+        wd, ed = int(m.jnt_dofadr[wrist_j]), int(m.jnt_dofadr[elbow_j])
+        for i, qi in enumerate(q):
+            d.qpos[:] = m.qpos0
+            d.qpos[eq], d.qpos[wq] = elbow_rad, qi
+            d.qvel[:] = 0
+            mujoco.mj_forward(m, d)
+            xp[i] = d.ten_length[plant.tendon] - plant.range_centre_m
+            arm[i] = d.ten_J.reshape(m.ntendon, m.nv)[plant.tendon, wd]
+            # equilibrium: kp·(u − q) + spring(q) − bias(q) = 0 → u = q + (bias − spring)/kp
+            spring_w = -m.jnt_stiffness[wrist_j] * (qi - m.qpos_spring[wq])
+            spring_e = -m.jnt_stiffness[elbow_j] * (elbow_rad - m.qpos_spring[eq])
+            tw[i] = qi + (d.qfrc_bias[wd] - spring_w) / kp[wrist_j]
+            te[i] = elbow_rad + (d.qfrc_bias[ed] - spring_e) / kp[elbow_j]
+        if not np.all(np.diff(xp) > 0):
+            raise RunError("the cylinder's length is not monotonic in the wrist angle over its range")
+        return cls(q, xp, arm, tw, te, elbow_rad)
+
+    def wrist_from_xp(self, xp_m):
+        return np.interp(xp_m, self.xp_m, self.wrist_rad)
+
+    def xp_from_wrist(self, wrist_rad):
+        return np.interp(wrist_rad, self.wrist_rad, self.xp_m)
+
+    def arm_at(self, wrist_rad):
+        return np.interp(wrist_rad, self.wrist_rad, self.moment_arm_m)
+
+
+@dataclass
+class WearerRun:
+    """The wearer's inputs for the whole run and the estimator's outputs, (T,) or (T, B)."""
+
+    voluntary_target_rad: np.ndarray  # (T,)
+    voluntary_velocity_rad_s: np.ndarray  # (T,)
+    tremor_torque_nm: np.ndarray  # (T, B)
+    tremor_frequency_hz: np.ndarray  # (T, B) the generator's instantaneous frequency
+    wearer_ctrl: np.ndarray  # (T, B, 3) elbow target, wrist target, tremor torque
+    geometry: ArmGeometry
+    wrist_measured_rad: np.ndarray  # (T, B) wrist angle reconstructed from the position sensor
+    estimate_rad: np.ndarray  # (T, B) the estimator's tremor signal
+    estimate_frequency_hz: np.ndarray  # (T, B)
+    estimate_amplitude_rad: np.ndarray  # (T, B)
+
+
+def _wearer_modules():
+    try:
+        from orthosim.sims import wearer
+    except ImportError as exc:
+        raise RunError(f"the wearer signals are not available (orthosim.sims.wearer: {exc})") from None
+    try:
+        from orthosim.control import tremor_estimation
+    except ImportError as exc:
+        raise RunError(f"the tremor estimators are not available "
+                       f"(orthosim.control.tremor_estimation: {exc})") from None
+    return wearer, tremor_estimation
+
+
+def make_wearer(scenario: Scenario, times: np.ndarray, geometry: ArmGeometry, batch_size: int = 1):
+    """Voluntary trajectory and tremor torque for every tick, and the wearer's actuator commands.
+
+    The muscles track the voluntary target plus the offset that holds it against gravity and the passive
+    springs (`ArmGeometry`); they know nothing of the tremor. The tremor torque is zero before t = 0."""
+    wearer, _ = _wearer_modules()
+    try:
+        tremor_cfg = wearer.TremorConfig(**dict(scenario.tremor))
+        voluntary_cfg = wearer.VoluntaryConfig(**dict(scenario.voluntary))
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError("tremor", message=f"tremor/voluntary: {exc}") from None
+    base_dir = None if scenario.source is None else str(Path(scenario.source).resolve().parent)
+    # both signals start at t = 0 (replayed files too): evaluated on t >= 0, the voluntary target is held
+    # at its t = 0 value and the tremor is zero during the settling period
+    on = times >= 0
+    n_pre = int(np.count_nonzero(~on))
+    t_on = times[on]
+    try:
+        angle_on, velocity_on = wearer.voluntary_trajectory(voluntary_cfg, t_on, base_dir=base_dir)
+        signal = wearer.tremor_torque(tremor_cfg, t_on, batch_size, scenario.seed, base_dir=base_dir)
+    except (OSError, ValueError) as exc:
+        raise ScenarioError("tremor", message=f"tremor/voluntary: {exc}") from None
+    angle_on = np.asarray(angle_on, dtype=float).reshape(len(t_on))
+    angle = np.concatenate([np.full(n_pre, angle_on[0]), angle_on])
+    velocity = np.concatenate([np.zeros(n_pre), np.asarray(velocity_on, dtype=float).reshape(len(t_on))])
+    torque = np.zeros((len(times), batch_size))
+    torque[on] = np.asarray(signal.torque_nm, dtype=float).reshape(len(t_on), batch_size)
+    freq = np.full((len(times), batch_size), np.nan)
+    freq[on] = np.broadcast_to(np.asarray(signal.frequency_hz, dtype=float).reshape(len(t_on), -1),
+                               (len(t_on), batch_size))
+    g = geometry
+    ctrl = np.empty((len(times), batch_size, 3))
+    ctrl[:, :, 0] = np.interp(angle, g.wrist_rad, g.elbow_target_rad)[:, None]
+    ctrl[:, :, 1] = np.interp(angle, g.wrist_rad, g.wrist_target_rad)[:, None]
+    ctrl[:, :, 2] = torque
+    return angle, velocity, torque, freq, ctrl
+
+
+def make_estimator_and_suppressor(scenario: Scenario, params: PneumaticParams, batch_size: int = 1):
+    from orthosim.control.suppression import Suppressor
+
+    _, estimation = _wearer_modules()
+    dt = scenario.control_dt_s
+    try:
+        estimator = estimation.make_estimator(scenario.estimator, dt, batch_size,
+                                              **dict(scenario.estimator_options))
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError("orthosis.estimator", message=f"orthosis.estimator: {exc}") from None
+    suppressor = Suppressor(scenario.strategy, params, dt, batch_size, profile=scenario.profile,
+                            cancel=scenario.cancel)
+    return estimator, suppressor
+
+
+def run_tremor_loop(plant: ForearmPlant, controller, sensors, estimator, suppressor, refs,
+                    wearer_ctrl: np.ndarray, geometry: ArmGeometry, nstep: int, *, vent: bool = False,
+                    progress: Callable[[int, int], None] | None = None, sampler=None):
+    """The tremor closed loop: per tick, read the plant; sensors; the wrist angle reconstructed from the
+    measured piston position (the orthosis cannot see the joint) goes to the tremor estimator; the
+    suppression strategy turns estimate and sensors into (Fd, Kd), stored in `refs`
+    (`OnlineReferenceTable`); the controller makes the valve commands; the wearer's muscle targets and
+    tremor torque (`wearer_ctrl` (T, B, 3)) are applied with them (ZOH); N physics steps.
+
+    With `vent` the valves get −1 and no controller or strategy runs, but sensors and estimator still do
+    (the estimator's open-loop behaviour is then in the recording). Returns (Recording, estimate arrays
+    (T, B) ×4: measured wrist angle, tremor, frequency, amplitude)."""
+    n = len(refs.times_s)
+    b = plant.batch_size
+    rec = Recording(n, b)
+    est_x, est_f, est_a, wrist_meas = (np.full((n, b), np.nan) for _ in range(4))
+    every = max(1, n // 200)
+    vent_out = ControlOutput(np.full((b, 2), VENT_COMMAND), np.full((b, 2), np.nan), np.zeros(b, bool))
+    read, apply, advance, record = plant.read, plant.apply, plant.advance, rec.record
+    measure, update = sensors.measure, estimator.update
+    step = None if vent else controller.step
+    suppress = None if vent else suppressor.step
+    store = refs.store
+    g_xp, g_q, g_arm = geometry.xp_m, geometry.wrist_rad, geometry.moment_arm_m
+    interp = np.interp
+    times = refs.times_s.tolist()
+    sample = None if sampler is None else sampler.maybe_record
+    for k in range(n):
+        s = read()
+        if sample is not None:
+            sample(times[k], plant.data)
+        meas = measure(times[k], s.pressure_pa, s.piston_position_m)
+        wrist = interp(meas.position_m, g_xp, g_q)
+        est = update(wrist)
+        if vent:
+            out = vent_out
+        else:
+            arm = interp(wrist, g_q, g_arm)
+            ref = suppress(meas, est.tremor * arm, est.amplitude * arm, arm)
+            store(k, ref)
+            out = step(meas, ref)
+            out.clipped = out.clipped | suppressor.clipped
+        apply(out.valve_command, wearer_ctrl[k])
+        record(k, s, out, meas)
+        wrist_meas[k] = wrist
+        est_x[k], est_f[k], est_a[k] = est.tremor, est.frequency_hz, est.amplitude
+        advance(nstep)
+        if progress is not None and k % every == 0:
+            progress(k, n)
+    if progress is not None:
+        progress(n, n)
+    rec.plant_time_error_s = float(np.max(np.abs(rec.time_s - refs.times_s))) if n else 0.0
+    rec.time_s[:] = refs.times_s
+    rec.unstable = plant.unstable()
+    return rec, (wrist_meas, est_x, est_f, est_a)
+
+
+def simulate_wearer(scenario: Scenario, model: mujoco.MjModel, *, controller=None, sensors=None,
+                    estimator=None, progress: Callable[[int, int], None] | None = None,
+                    poses: bool = False) -> Simulation:
+    """`simulate` for a model with a wearer (forearm_orthosis): the tremor loop (B = 1)."""
+    from orthosim.sims.reference import OnlineReferenceTable
+
+    nstep = steps_per_tick(model, scenario.control_rate_hz)
+    plant = ForearmPlant(model)
+    params = PneumaticParams.from_model(model, 0)
+    times = tick_times(scenario)
+    b = plant.batch_size
+    geometry = ArmGeometry.from_model(model, plant)
+    angle, velocity, torque, freq, ctrl = make_wearer(scenario, times, geometry, b)
+    vent = scenario.orthosis_mode == "off"
+    made_estimator, suppressor = make_estimator_and_suppressor(scenario, params, b)
+    estimator = estimator or made_estimator
+    if controller is None or sensors is None:
+        made_controller, made_sensors = make_controller_and_sensors(scenario, params, b)
+        controller = controller or made_controller
+        sensors = sensors or made_sensors
+    x0 = geometry.xp_from_wrist(angle[:1])
+    refs = OnlineReferenceTable(times, b, mean_force_n=0.0, mean_stiffness_n_m=suppressor.base_stiffness_n_m)
+    if vent:
+        gauge = np.zeros((1, 2))
+    else:
+        gauge = (desired_mean_pressures(params, 0.0, suppressor.base_stiffness_n_m, float(x0[0]))
+                 - params.supply.atm_pressure)[None, :]
+        controller.reset(b)
+        suppressor.reset(b)
+    estimator.reset(b)
+    qpos = model.qpos0.copy()
+    plant.reset(float(times[0]) if len(times) else 0.0, gauge, angle[:1].copy(), ctrl[0], qpos)
+    sampler = None
+    if poses:
+        from orthosim.sims.recording import PoseSampler
+
+        sampler = PoseSampler(model, control_rate_hz=scenario.control_rate_hz, n_ticks=len(times))
+    rec, (wrist_meas, est_x, est_f, est_a) = run_tremor_loop(
+        plant, controller, sensors, estimator, suppressor, refs, ctrl, geometry, nstep, vent=vent,
+        progress=progress, sampler=sampler)
+    sim = Simulation(rec, refs, params, model, nstep, scenario, sampler)
+    sim.wearer = WearerRun(angle, velocity, torque, freq, ctrl, geometry, wrist_meas, est_x, est_f, est_a)
+    return sim
+
+
+def wearer_columns(sim: "Simulation", index: int = 0) -> dict[str, np.ndarray]:
+    """traces.csv columns of a wearer run: the contract's `voluntary_target_rad`, `tremor_torque_nm`
+    and the extras (measured wrist angle, estimator outputs, the generator's frequency, muscle targets)."""
+    w = sim.wearer
+    b = index
+    return {
+        "voluntary_target_rad": w.voluntary_target_rad.copy(),
+        "tremor_torque_nm": w.tremor_torque_nm[:, b].copy(),
+        "wrist_angle_measured_rad": w.wrist_measured_rad[:, b].copy(),
+        "tremor_estimate_rad": w.estimate_rad[:, b].copy(),
+        "tremor_frequency_estimate_hz": w.estimate_frequency_hz[:, b].copy(),
+        "tremor_amplitude_estimate_rad": w.estimate_amplitude_rad[:, b].copy(),
+        "tremor_frequency_hz": w.tremor_frequency_hz[:, b].copy(),
+        "voluntary_velocity_rad_s": w.voluntary_velocity_rad_s.copy(),
+        "wrist_muscle_target_rad": w.wearer_ctrl[:, b, 1].copy(),
+    }
+
+
 def _check_load_range(scenario: Scenario, params: PneumaticParams) -> None:
     """On the bench the load position is the piston position: keep the motion inside the stroke."""
     half = params.cylinder.stroke / 2
@@ -396,5 +699,6 @@ def _check_load_range(scenario: Scenario, params: PneumaticParams) -> None:
                             f"({half * 1e3:g} mm)")
 
 
-__all__ = ["MujocoPlant", "PlantState", "Recording", "RunError", "Simulation", "build_model",
+__all__ = ["ArmGeometry", "ForearmPlant", "WearerRun", "make_wearer", "run_tremor_loop", "simulate_wearer",
+           "wearer_columns", "MujocoPlant", "PlantState", "Recording", "RunError", "Simulation", "build_model",
            "desired_mean_pressures", "run_loop", "simulate", "steps_per_tick", "tick_times"]

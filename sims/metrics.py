@@ -13,6 +13,9 @@ after t = 0), and `metrics.json`.
 - `clipped_fraction`: ticks whose (Fd, Kd) request was outside the reachable pressures.
 - `air_mean_slpm` (standard litres per minute at 20 °C, 1 atm: ρ = 101325/(287·293.15) kg/m³) and
   `air_total_g`: net air drawn from the supply over the window; `peak_force_n`: max |F| in the window.
+- tremor runs (models with a wearer) add the metrics of `sims/tremor_metrics.py` (reductions in dB
+  against the orthosis-off baseline, resistance to voluntary motion, voluntary tracking error, the
+  estimator's lock-on time and lag); `run_scenario` adds them and re-evaluates the checks.
 - `checks`: the scenario's `[checks]` (`<metric>_max` / `<metric>_min`) with value and verdict; `passed`.
 """
 
@@ -36,6 +39,10 @@ CHECKABLE_METRICS = (
     "force_rms_error_n", "force_rms_error_pct", "force_amplitude_ratio", "force_phase_lag_deg",
     "stiffness_rms_error_n_per_mm", "stiffness_amplitude_ratio", "stiffness_phase_lag_deg",
     "clipped_fraction", "air_mean_slpm", "air_total_g", "peak_force_n", "force_bandwidth_3db_hz",
+    # tremor runs (models with a wearer; sims/tremor_metrics.py)
+    "tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db", "tremor_reduction_band_db",
+    "tremor_amplitude_deg", "resistance_n_rms", "voluntary_error_deg", "voluntary_error_pct",
+    "voluntary_error_change_pct", "estimator_lock_on_s", "estimator_lag_ms", "estimator_error_pct",
 )
 
 
@@ -161,7 +168,11 @@ def compute(traces: Traces, scenario, *, stable: bool = True) -> dict[str, Any]:
     else:
         out["air_total_g"] = out["air_mean_slpm"] = None
     out["peak_force_n"] = float(np.max(np.abs(f))) if len(f) else None
+    return apply_checks(out, scenario, stable=stable)
 
+
+def apply_checks(out: dict[str, Any], scenario, *, stable: bool = True) -> dict[str, Any]:
+    """Evaluate the scenario's `[checks]` on the metrics in `out` (sets `checks` and `passed`)."""
     checks: dict[str, Any] = {}
     for key, limit in scenario.checks:
         metric, bound = key.rsplit("_", 1)

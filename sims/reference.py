@@ -142,3 +142,27 @@ class ReferenceTable:
         return Reference(self.force_n[k], self.force_rate_n_s[k], self.force_accel_n_s2[k],
                          self.stiffness_n_m[k], self.stiffness_rate_n_m_s[k],
                          self.stiffness_accel_n_m_s2[k])
+
+
+class OnlineReferenceTable:
+    """Fd, Kd and derivatives filled tick by tick by a suppression strategy (wearer models), shape (T, B),
+    with the attributes of `ReferenceTable` so that traces and metrics read both alike. Rows not yet
+    filled (and every row of a run with the orthosis off) are NaN; the load command is 0 (no load)."""
+
+    def __init__(self, times_s: np.ndarray, batch_size: int = 1, *, mean_force_n: float = 0.0,
+                 mean_stiffness_n_m: float = 0.0):
+        self.times_s = np.asarray(times_s, dtype=float)
+        shape = (len(self.times_s), batch_size)
+        (self.force_n, self.force_rate_n_s, self.force_accel_n_s2, self.stiffness_n_m,
+         self.stiffness_rate_n_m_s, self.stiffness_accel_n_m_s2) = (np.full(shape, np.nan) for _ in range(6))
+        self.load_position_m = np.zeros(shape)
+        self.mean_force_n = mean_force_n
+        self.mean_stiffness_n_m = mean_stiffness_n_m
+
+    def store(self, k: int, ref: Reference) -> None:
+        self.force_n[k] = ref.force_n
+        self.force_rate_n_s[k] = ref.force_rate_n_s
+        self.force_accel_n_s2[k] = ref.force_accel_n_s2
+        self.stiffness_n_m[k] = ref.stiffness_n_m
+        self.stiffness_rate_n_m_s[k] = ref.stiffness_rate_n_m_s
+        self.stiffness_accel_n_m_s2[k] = ref.stiffness_accel_n_m_s2

@@ -28,14 +28,18 @@ from typing import Any
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 #: Built-in models by name; a scenario's `model` may also be a path to an MJCF file.
 MODEL_DIR = Path(__file__).resolve().parent.parent / "models"
-BUILTIN_MODELS = {"bench": "bench.xml"}
-#: The scenario `orthosim run` runs when none is named (the flagship tremor scenario once it exists).
-DEFAULT_SCENARIO = "paper-fig4"
+BUILTIN_MODELS = {"bench": "bench.xml", "forearm_orthosis": "forearm_orthosis.xml"}
+#: Models that carry the wearer (muscles and the tremor generator): they run the tremor loop.
+WEARER_MODELS = ("forearm_orthosis",)
+#: The scenario `orthosim run` runs when none is named: the flagship tremor scenario.
+DEFAULT_SCENARIO = "tremor-severe"
 
 CONTROLLER_TYPES = ("backstepping", "smc", "pi")
 FORCE_KINDS = ("sine", "chirp", "steps")
 LOAD_MODES = ("hold", "sine")
 ORTHOSIS_MODES = ("active", "off")
+STRATEGIES = ("cancel", "stiffness", "cancel+stiffness")
+ESTIMATORS = ("bandpass", "wflc", "bmflc")
 INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
 
 
@@ -161,6 +165,21 @@ class Scenario:
     plant: tuple[tuple[str, Any], ...] = ()
     checks: tuple[tuple[str, float], ...] = ()
     source: str | None = None
+    # the wearer and the tremor suppression (models with a wearer, e.g. forearm_orthosis)
+    tremor: tuple[tuple[str, Any], ...] = ()  # fields of orthosim.sims.wearer.TremorConfig
+    voluntary: tuple[tuple[str, Any], ...] = ()  # fields of orthosim.sims.wearer.VoluntaryConfig
+    strategy: str = "cancel+stiffness"
+    estimator: str = "wflc"
+    estimator_options: tuple[tuple[str, Any], ...] = ()  # fields of estimator_options(estimator)
+    profile: Any = None  # orthosim.control.suppression.StiffnessProfile
+    cancel: Any = None  # orthosim.control.suppression.CancelGains
+    baseline: str = "auto"  # "auto" | "none" | a run folder with traces.csv
+    lock_on_s: float = 2.0  # tremor metrics ignore t < lock_on_s
+
+    @property
+    def has_wearer(self) -> bool:
+        """The model carries the wearer (muscles, tremor): the run is a tremor-suppression run."""
+        return self.model in WEARER_MODELS or bool(self.tremor) or bool(self.voluntary)
 
     @property
     def control_dt_s(self) -> float:
@@ -279,7 +298,10 @@ def _positive_time(key: str, value: Any) -> None:
 
 _TOP_KEYS = ("name", "description", "model", "duration_s", "seed", "control_rate_hz", "settle_s",
              "physics", "reference", "load", "controller", "sensors", "orthosis", "plant", "metrics",
-             "checks")
+             "checks", "tremor", "voluntary", "baseline")
+_BENCH_ONLY_KEYS = ("reference", "load")
+_WEARER_ONLY_KEYS = ("tremor", "voluntary", "baseline")
+_ORTHOSIS_WEARER_KEYS = ("strategy", "estimator", "profile", "cancel")
 _FORCE_KEYS = {
     "common": ("kind", "amplitude_n", "offset_n"),
     "sine": ("frequency_hz",),
@@ -524,9 +546,22 @@ def _validate(data: Mapping[str, Any], default_name: str, source: str | None) ->
     _range("settle_s", settle, 0 <= settle <= 60, "a duration in [0, 60] s")
     nyquist = rate / 2
 
+    wearer = model in WEARER_MODELS
+    for other in (_BENCH_ONLY_KEYS if wearer else _WEARER_ONLY_KEYS):
+        if top.has(other):
+            raise ScenarioError(other, message=f"{other} is not used with model = \"{model}\" ("
+                                + ("the suppression strategy sets the force and stiffness; the wearer "
+                                   "moves the arm" if wearer else
+                                   "it needs a model with a wearer, e.g. \"forearm_orthosis\"") + ")")
+
     metrics = top.sub("metrics")
-    metrics.reject_unknown(("transient_s",))
-    transient = metrics.get("transient_s", "float", 0.5)
+    metrics.reject_unknown(("transient_s", "lock_on_s") if wearer else ("transient_s",))
+    lock_on = metrics.get("lock_on_s", "float", 2.0)
+    if wearer:
+        _range("metrics.lock_on_s", lock_on, 0 <= lock_on < duration,
+               f"a time in [0, duration_s = {duration:g}) s")
+    # wearer runs: air, peak force and clipping use the lock-on window too unless told otherwise
+    transient = metrics.get("transient_s", "float", lock_on if wearer else 0.5)
     _range("metrics.transient_s", transient, 0 <= transient < duration,
            f"a time in [0, duration_s = {duration:g}) s")
 
@@ -538,8 +573,17 @@ def _validate(data: Mapping[str, Any], default_name: str, source: str | None) ->
     stiffness = _stiffness(reference.sub("stiffness"), nyquist)
 
     orthosis = top.sub("orthosis")
-    orthosis.reject_unknown(("mode",))
+    if not wearer:
+        for other in _ORTHOSIS_WEARER_KEYS:
+            if orthosis.has(other):
+                raise ScenarioError(orthosis.key(other), message=f"{orthosis.key(other)} is only used "
+                                    f"with a model that has a wearer, e.g. model = \"forearm_orthosis\"")
+    orthosis.reject_unknown(("mode",) + (_ORTHOSIS_WEARER_KEYS if wearer else ()))
     mode = orthosis.choice("mode", ORTHOSIS_MODES, "active")
+    extra: dict[str, Any] = {}
+    if wearer:
+        extra = _wearer(top, orthosis)
+        extra["lock_on_s"] = lock_on
 
     return Scenario(
         name=name, description=description, duration_s=duration, model=model, seed=seed,
@@ -547,7 +591,63 @@ def _validate(data: Mapping[str, Any], default_name: str, source: str | None) ->
         physics=_physics(top.sub("physics")), force=force, stiffness=stiffness,
         load=_load(top.sub("load"), nyquist), controller=_controller(top.sub("controller")),
         sensors=_sensors(top.sub("sensors")), orthosis_mode=mode, plant=_plant(top.sub("plant")),
-        checks=_checks(top.sub("checks")), source=source,
+        checks=_checks(top.sub("checks")), source=source, **extra,
+    )
+
+
+def _wearer_classes():
+    try:
+        from orthosim.sims import wearer
+    except ImportError:
+        return None, None
+    return wearer.TremorConfig, wearer.VoluntaryConfig
+
+
+def _estimator_options_cls(key: str, kind: str):
+    try:
+        from orthosim.control.tremor_estimation import estimator_options
+    except ImportError:
+        return None
+    try:
+        return estimator_options(kind)
+    except (ValueError, KeyError) as exc:
+        raise ScenarioError(key, kind, f"an estimator the estimation package knows ({exc})") from None
+
+
+def _typed_table(t: _Table, cls) -> tuple[tuple[str, Any], ...]:
+    """Validate against `cls` (a dataclass) if it is available, else keep the table as given."""
+    return tuple(t.data.items()) if cls is None else _dataclass_table(t, cls)
+
+
+def _made(t: _Table, cls):
+    """An instance of a suppression options dataclass from a validated table."""
+    return cls(**dict(_dataclass_table(t, cls)))
+
+
+def _wearer(top: _Table, orthosis: _Table) -> dict[str, Any]:
+    """[tremor], [voluntary], [orthosis] strategy/estimator/profile/cancel and baseline."""
+    from orthosim.control.suppression import CancelGains, StiffnessProfile
+
+    tremor_cls, voluntary_cls = _wearer_classes()
+    strategy = orthosis.choice("strategy", STRATEGIES, "cancel+stiffness")
+    # orthosis.estimator = "wflc" (shorthand) or a table [orthosis.estimator] with kind and options
+    raw = orthosis.data.get("estimator", {})
+    if isinstance(raw, str):
+        raw = {"kind": raw}
+    est = _Table(raw, orthosis.key("estimator"))
+    kind = est.choice("kind", ESTIMATORS, "wflc")
+    est_opts = _Table({k: v for k, v in est.data.items() if k != "kind"}, est.path)
+    options_cls = _estimator_options_cls(est.key("kind"), kind)
+    baseline = top.get("baseline", "str", "auto")
+    if not baseline.strip():
+        raise ScenarioError("baseline", baseline, '"auto", "none" or the folder of an orthosis-off run')
+    return dict(
+        tremor=_typed_table(top.sub("tremor"), tremor_cls),
+        voluntary=_typed_table(top.sub("voluntary"), voluntary_cls),
+        strategy=strategy, estimator=kind, estimator_options=_typed_table(est_opts, options_cls),
+        profile=_made(orthosis.sub("profile"), StiffnessProfile),
+        cancel=_made(orthosis.sub("cancel"), CancelGains),
+        baseline=baseline,
     )
 
 

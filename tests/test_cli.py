@@ -22,10 +22,12 @@ def test_list_prints_every_builtin_with_its_description():
     r = orthosim("list")
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
-    for name in ("paper-fig4", "paper-fig4-moving", "force-sweep"):
+    for name in ("paper-fig4", "paper-fig4-moving", "force-sweep", "tremor-mild", "tremor-severe",
+                 "tremor-drift", "tremor-voluntary", "tremor-replay"):
         row = next(line for line in lines if line.split()[0] == name)
         assert len(row.split()) > 2  # a description follows
-    assert "(default)" in next(line for line in lines if line.startswith("paper-fig4 "))
+    assert "(default)" in next(line for line in lines if line.startswith("tremor-severe "))
+    assert sum("(default)" in line for line in lines) == 1
 
 
 def test_run_writes_whole_files_and_exits_0(tmp_path):
@@ -44,9 +46,14 @@ def test_run_writes_whole_files_and_exits_0(tmp_path):
 
 
 def test_run_without_scenario_runs_the_default(tmp_path):
-    r = orthosim("run", "--duration", "0.7", cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
-    assert (tmp_path / "runs" / "paper-fig4" / "metrics.json").is_file()
+    """The default is tremor-severe; a short run with no baseline keeps it quick (its [checks] need the
+    baseline's reductions, so they fail on missing values: exit status 1, files written)."""
+    r = orthosim("run", "--duration", "2.5", "--baseline", "none", "--no-rrd",
+                 "--set", "metrics.lock_on_s=1.0", cwd=tmp_path)
+    assert r.returncode in (0, 1), r.stderr
+    m = json.loads((tmp_path / "runs" / "tremor-severe" / "metrics.json").read_text())
+    assert m["scenario"] == "tremor-severe" and m["tremor_reduction_fundamental_db"] is None
+    assert "Traceback" not in r.stderr
 
 
 def test_failed_check_exits_1(tmp_path):
@@ -59,9 +66,15 @@ def test_failed_check_exits_1(tmp_path):
 
 @pytest.mark.parametrize("args, named", [
     (["run", "no-such-scenario"], "no-such-scenario"),
-    (["run", "--set", "reference.force.amplitude_n=-3"], "reference.force.amplitude_n"),
-    (["run", "--set", "reference.force.amplitud_n=3"], "reference.force.amplitude_n"),
+    (["run", "paper-fig4", "--set", "reference.force.amplitude_n=-3"], "reference.force.amplitude_n"),
+    (["run", "paper-fig4", "--set", "reference.force.amplitud_n=3"], "reference.force.amplitude_n"),
     (["run", "--set", "controller.type=lqr"], "controller.type"),
+    (["run", "--set", "orthosis.strategy=brace"], "orthosis.strategy"),
+    (["run", "--set", "orthosis.profile.dampin_n_s_per_m=3"], "orthosis.profile.damping_n_s_per_m"),
+    (["run", "--set", "orthosis.profile.kind=ramp"], "orthosis.profile.kind"),
+    (["run", "--set", "tremor.frequency_hz=30"], "tremor.frequency_hz"),
+    (["run", "--set", "orthosis.estimator=kalman"], "orthosis.estimator.kind"),
+    (["run", "--set", "reference.force.amplitude_n=3"], "reference"),
     (["run", "--set", "novalue"], "KEY=VALUE"),
     (["run", "--duration", "abc"], "--duration"),
     (["run", "--duration", "-1"], "--duration"),

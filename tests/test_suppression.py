@@ -1,0 +1,131 @@
+"""Suppression strategies (control/suppression.py): what each asks of the cylinder, clipping to what the
+chambers can reach, scheduling, and option validation. Pure numpy, no simulation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from orthosim.actuator import PneumaticParams, force, stiffness
+from orthosim.control.desired import desired_pressures
+from orthosim.control.suppression import CancelGains, StiffnessProfile, Suppressor, reachable_stiffness
+from orthosim.control.types import Measurement
+
+DT = 5e-4
+PARAMS = PneumaticParams()
+
+
+def meas(x, v=0.0):
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    return Measurement(0.0, np.full((len(x), 2), 2e5), x, np.broadcast_to(np.asarray(v, float), x.shape).copy(),
+                       np.zeros_like(x))
+
+
+def drive(sup, xs, vs=None, tremor=None, arm=0.03):
+    out = []
+    for k, x in enumerate(xs):
+        v = 0.0 if vs is None else vs[k]
+        tr = 0.0 if tremor is None else tremor[k]
+        out.append(sup.step(meas(x, v), np.array([tr]), np.array([abs(tr)]), np.array([arm])))
+    return out
+
+
+def test_reachable_stiffness_matches_the_pressure_box():
+    for f in (-15.0, 0.0, 12.0):
+        for x in (-0.015, 0.0, 0.01):
+            k_lo, k_hi = reachable_stiffness(PARAMS, f, x)
+            assert 0 < k_lo < k_hi
+            for k in (k_lo * (1 + 1e-9), k_hi * (1 - 1e-9), 0.5 * (k_lo + k_hi)):  # inside, off rounding
+                d = desired_pressures(PARAMS, f, float(k), x)
+                p = np.asarray(d.pressure_pa)
+                assert not bool(np.asarray(d.clipped))  # reachable: eq. 17 needs no projection
+                assert force(PARAMS, p[0], p[1]) == pytest.approx(f, abs=1e-6)
+                assert stiffness(PARAMS, p[0], p[1], x) == pytest.approx(k, rel=1e-6)
+            below = desired_pressures(PARAMS, f, 0.9 * float(k_lo), x)
+            assert bool(np.asarray(below.clipped))
+
+
+def test_cancel_is_a_damper_on_the_estimated_tremor():
+    c = 400.0
+    sup = Suppressor("cancel", PARAMS, DT, cancel=CancelGains(damping_n_s_per_m=c, max_force_n=50.0))
+    t = np.arange(0, 0.5, DT)
+    w = 2 * math.pi * 6
+    tremor = 1e-3 * np.sin(w * t)  # 1 mm at the piston
+    refs = drive(sup, np.zeros_like(t), tremor=tremor)
+    fd = np.array([r.force_n[0] for r in refs])
+    expected = -c * 1e-3 * w * np.cos(w * (t - 2 * DT))  # 4-tick difference: centred 2 ticks back
+    assert np.max(np.abs(fd[10:] - expected[10:])) < 0.01 * c * 1e-3 * w
+    kd = np.array([r.stiffness_n_m[0] for r in refs])
+    lo, hi = reachable_stiffness(PARAMS, fd, 0.0)
+    assert np.all((kd >= lo) & (kd <= hi))
+    # clipped to max_force_n
+    sup = Suppressor("cancel", PARAMS, DT, cancel=CancelGains(damping_n_s_per_m=1e4, max_force_n=5.0))
+    fd = np.array([r.force_n[0] for r in drive(sup, np.zeros_like(t), tremor=tremor)])
+    assert np.max(np.abs(fd)) == pytest.approx(5.0) and sup.clipped[0]
+
+
+def test_stiffness_resists_tremor_band_motion_not_slow_voluntary_motion():
+    """Same 10 mm amplitude: at 0.3 Hz (voluntary) the spring-damper asks far less than at 6 Hz."""
+    prof = StiffnessProfile(stiffness_n_per_mm=0.5, damping_n_s_per_m=300.0, max_force_n=100.0)
+    t = np.arange(0, 4, DT)
+    peaks = {}
+    for f in (0.3, 6.0):
+        sup = Suppressor("stiffness", PARAMS, DT, profile=prof)
+        w = 2 * math.pi * f
+        refs = drive(sup, 0.01 * np.sin(w * t), 0.01 * w * np.cos(w * t))
+        fd = np.array([r.force_n[0] for r in refs])
+        peaks[f] = np.max(np.abs(fd[t > 2]))
+        kd = np.array([r.stiffness_n_m[0] for r in refs])
+        assert np.all(kd > 0)
+    assert peaks[6.0] > 10 * peaks[0.3]
+    # spring sign: displaced up (flexion, xp > 0) at tremor frequencies → pushed back (negative force)
+    sup = Suppressor("stiffness", PARAMS, DT, profile=StiffnessProfile(stiffness_n_per_mm=1.0,
+                                                                        damping_n_s_per_m=0.0))
+    x = np.where(np.arange(400) > 200, 1e-3, 0.0)
+    fd = np.array([r.force_n[0] for r in drive(sup, x)])
+    assert fd[205] < -0.5
+
+
+def test_schedule_turns_the_damper_down_with_voluntary_speed():
+    prof = StiffnessProfile(kind="scheduled", damping_n_s_per_m=500.0, voluntary_speed_deg_s=20.0)
+    t = np.arange(0, 3, DT)
+    tremor_v = 0.005 * np.cos(2 * math.pi * 6 * t)
+    out = {}
+    for speed_deg_s in (0.0, 100.0):
+        v = math.radians(speed_deg_s) * 0.03  # at the piston, 3 cm moment arm
+        sup = Suppressor("stiffness", PARAMS, DT, profile=prof)
+        x = v * t + 0.005 / (2 * math.pi * 6) * np.sin(2 * math.pi * 6 * t)
+        refs = drive(sup, x, v + tremor_v)
+        out[speed_deg_s] = np.std([r.force_n[0] for r in refs][4000:])
+    assert out[100.0] < 0.1 * out[0.0]
+
+
+def test_stiffness_request_is_clipped_to_what_the_chambers_reach():
+    prof = StiffnessProfile(stiffness_n_per_mm=50.0, damping_n_s_per_m=0.0, max_force_n=100.0)
+    sup = Suppressor("stiffness", PARAMS, DT, profile=prof)
+    x = 0.002 * np.sin(2 * math.pi * 6 * np.arange(0, 0.5, DT))
+    refs = drive(sup, x)
+    for r, xi in zip(refs, x):
+        lo, hi = reachable_stiffness(PARAMS, r.force_n, xi)
+        assert lo[0] <= r.stiffness_n_m[0] <= hi[0]
+    assert max(r.stiffness_n_m[0] for r in refs) < 50e3  # 50 N/mm is beyond any reachable stiffness
+    assert sup.clipped[0]
+
+
+@pytest.mark.parametrize("kwargs, named", [
+    ({"kind": "ramp"}, "kind"),
+    ({"damping_n_s_per_m": -1.0}, "damping_n_s_per_m"),
+    ({"min_stiffness_n_per_mm": 3.0, "max_stiffness_n_per_mm": 1.0}, "min_stiffness_n_per_mm"),
+    ({"voluntary_speed_deg_s": 10.0}, "voluntary_speed_deg_s"),  # only with kind = scheduled
+    ({"lowpass_hz": 0.0}, "lowpass_hz"),
+])
+def test_profile_validation_names_the_field(kwargs, named):
+    with pytest.raises(ValueError, match=named):
+        StiffnessProfile(**kwargs)
+
+
+def test_unknown_strategy_is_rejected():
+    with pytest.raises(ValueError, match="strategy"):
+        Suppressor("brace", PARAMS, DT)
