@@ -243,6 +243,33 @@ def valve_mass_flow(supply, coeffs, flow, p_chamber, z):
 
 
 @jit
+def orifice_mass_flow(flow, port, p_chamber, area):
+    """ṁ into the chamber in kg/s through an opening of `area` m² to a port at absolute pressure `port`
+    (eq. 13 with a fixed area): a leak to the atmosphere, a vented chamber."""
+    p = np.maximum(p_chamber, 0.0)
+    if port >= p:
+        return area * flow_function(flow, port, p)
+    return -(area * flow_function(flow, p, port))
+
+
+@jit
+def chamber_mass_flow(supply, coeffs, flow, p_chamber, z, leak_area, supply_change):
+    """(ṁ into the chamber, ṁ drawn from the supply) in kg/s with the plugin's runtime fault inputs
+    (docs/pneumatic.md, "Extras, default off"): a leak of `leak_area` m² to the atmosphere (≤ 0 or NaN:
+    none) and the supply pressure changed by `supply_change` Pa (the port stays at or above atmosphere).
+    With both 0 it is `valve_mass_flow`."""
+    ps, patm = supply
+    leak = leak_area if leak_area > 0 else 0.0
+    port = ps + supply_change
+    if not port > patm:
+        port = patm
+    mdot, mdot_supply = valve_mass_flow((port, patm), coeffs, flow, p_chamber, z)
+    if leak > 0:
+        mdot += orifice_mass_flow(flow, patm, p_chamber, leak)
+    return mdot, mdot_supply
+
+
+@jit
 def pressure_rate(rt, thermo, p_chamber, volume, volume_rate, mdot):
     """Ṗ in Pa/s (eq. 1 with separate exponents for charging, discharging and compression)."""
     alpha_in, alpha_out, alpha_volume = thermo
@@ -313,6 +340,12 @@ def flow_function_partials_loop(flow, p_up, p_down, d_up, d_down):
 def valve_mass_flow_loop(supply, coeffs, flow, p, z, mdot, mdot_supply):
     for i in range(p.shape[0]):
         mdot[i], mdot_supply[i] = valve_mass_flow(supply, coeffs, flow, p[i], z[i])
+
+
+@jit
+def chamber_mass_flow_loop(supply, coeffs, flow, p, z, leak, dps, mdot, mdot_supply):
+    for i in range(p.shape[0]):
+        mdot[i], mdot_supply[i] = chamber_mass_flow(supply, coeffs, flow, p[i], z[i], leak[i], dps[i])
 
 
 @jit

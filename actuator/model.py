@@ -97,6 +97,15 @@ def valve_mass_flow(params: PneumaticParams, p_chamber_pa, z):
     return _k.broadcast_call(_k.valve_mass_flow_loop, (c.supply, c.coeffs, c.flow), 2, p_chamber_pa, z)
 
 
+def chamber_mass_flow(params: PneumaticParams, p_chamber_pa, z, leak_area_m2=0.0, supply_change_pa=0.0):
+    """(ṁ into the chamber, ṁ drawn from the supply) in kg/s with the plugin's runtime fault inputs
+    (actuator_dynprm[1] = leak area to the atmosphere, m²; dynprm[2] = supply pressure change, Pa;
+    docs/pneumatic.md "Extras, default off"). With both 0 it equals `valve_mass_flow`."""
+    c = _constants(params)
+    return _k.broadcast_call(_k.chamber_mass_flow_loop, (c.supply, c.coeffs, c.flow), 2, p_chamber_pa, z,
+                             leak_area_m2, supply_change_pa)
+
+
 def pressure_rate(params: PneumaticParams, p_chamber_pa, volume_m3, volume_rate_m3_s, mdot_kg_s,
                   thermo: Thermo | None = None):
     """Ṗ in Pa/s (eq. 1 with separate exponents for charging, discharging and compression)."""
@@ -145,11 +154,14 @@ def stiffness(params: PneumaticParams, p_a_pa, p_b_pa, xp_m):
 # The whole plugin state derivative
 
 
-def act_dot(params: PneumaticParams, act, xp_m, xp_dot_m_s, ctrl, ctrlrange=(-1.0, 1.0)):
+def act_dot(params: PneumaticParams, act, xp_m, xp_dot_m_s, ctrl, ctrlrange=(-1.0, 1.0),
+            leak_area_m2=0.0, supply_change_pa=0.0):
     """The plugin's act_dot: shape (..., 2, 3) for act (..., 2, 3) and ctrl (..., 2).
 
     act[..., c, :] = [gauge pressure (Pa), spool z, supply air drawn (kg)] of chamber c (0 = a, 1 = b);
-    xp, ẋp (...,) are the piston position and velocity; ctrl the raw valve commands.
+    xp, ẋp (...,) are the piston position and velocity; ctrl the raw valve commands. `leak_area_m2` and
+    `supply_change_pa` (..., 2) are the runtime fault inputs, the actuators' dynprm[1] and dynprm[2]
+    (`chamber_mass_flow`).
     """
     act = np.asarray(act, dtype=float)
     ctrl = np.asarray(ctrl, dtype=float)
@@ -161,7 +173,7 @@ def act_dot(params: PneumaticParams, act, xp_m, xp_dot_m_s, ctrl, ctrlrange=(-1.
     dva, dvb = chamber_volume_rates(params, xp_m, xp_dot_m_s)
     volume = np.concatenate(np.broadcast_arrays(va, vb), axis=-1)
     volume_rate = np.concatenate(np.broadcast_arrays(dva, dvb), axis=-1)
-    mdot, mdot_supply = valve_mass_flow(params, p, z)
+    mdot, mdot_supply = chamber_mass_flow(params, p, z, leak_area_m2, supply_change_pa)
     out = np.empty(np.broadcast_shapes(act.shape, ctrl.shape + (3,)))
     out[..., 0] = pressure_rate(params, p, volume, volume_rate, mdot)
     out[..., 1] = spool_rate(params, z, clip_command(ctrl, ctrlrange))

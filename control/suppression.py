@@ -150,17 +150,28 @@ class _Biquad:
     """Second-order Butterworth low-pass or high-pass (bilinear transform), direct form II transposed,
     over (B,). Primed on its first input (a low-pass starts at it, a high-pass at 0)."""
 
-    def __init__(self, cutoff_hz: float, dt_s: float, batch_size: int, highpass: bool = False):
+    def __init__(self, cutoff_hz, dt_s: float, batch_size: int, highpass: bool = False):
+        """`cutoff_hz` a number, or one per member (B,): the coefficients are then (B,) arrays, each
+        computed with the same scalar arithmetic as a single filter's (so member b equals a single run)."""
+        if np.ndim(cutoff_hz) == 0:
+            self.b, self.a = self._coefficients(float(cutoff_hz), dt_s, highpass)
+        else:
+            per = [self._coefficients(float(c), dt_s, highpass) for c in np.asarray(cutoff_hz, dtype=float)]
+            self.b = tuple(np.array([m[0][i] for m in per]) for i in range(3))
+            self.a = tuple(np.array([m[1][i] for m in per]) for i in range(2))
+        self.highpass = highpass
+        self.reset(batch_size)
+
+    @staticmethod
+    def _coefficients(cutoff_hz: float, dt_s: float, highpass: bool):
         k = math.tan(math.pi * cutoff_hz * dt_s)
         q = 1 / math.sqrt(2)
         norm = 1 / (1 + k / q + k * k)
         if highpass:
-            self.b = (norm, -2 * norm, norm)
+            b = (norm, -2 * norm, norm)
         else:
-            self.b = (k * k * norm, 2 * k * k * norm, k * k * norm)
-        self.a = (2 * (k * k - 1) * norm, (1 - k / q + k * k) * norm)
-        self.highpass = highpass
-        self.reset(batch_size)
+            b = (k * k * norm, 2 * k * k * norm, k * k * norm)
+        return b, (2 * (k * k - 1) * norm, (1 - k / q + k * k) * norm)
 
     def reset(self, batch_size: int, value=None) -> None:
         self.z1 = np.zeros(batch_size)
@@ -196,7 +207,11 @@ class Suppressor:
     Inputs per tick: the sensors' `Measurement` (piston position and velocity), the estimated tremor
     motion at the piston `tremor_m` (B,) (estimated wrist tremor angle × moment arm) and its amplitude
     `tremor_amplitude_m` (B,), and `m_per_rad` (B,) (the moment arm, to express the profile's wrist
-    degrees at the piston)."""
+    degrees at the piston).
+
+    `profile` and `cancel` are one set for every member, or a sequence of B (one per member, for a
+    batch that compares profiles: `sims/batch.py`); per-member values become (B,) arrays and member b
+    then computes exactly what a single run with its own profile and gains computes."""
 
     def __init__(self, strategy: str, params: PneumaticParams, dt_s: float, batch_size: int = 1, *,
                  profile: StiffnessProfile | None = None, cancel: CancelGains | None = None,
@@ -206,28 +221,56 @@ class Suppressor:
         self.strategy = strategy
         self.params = params
         self.dt_s = dt_s
-        self.profile = profile or StiffnessProfile()
-        self.cancel = cancel or CancelGains()
+        profiles = _members(profile, StiffnessProfile, batch_size, "profile")
+        cancels = _members(cancel, CancelGains, batch_size, "cancel")
+        self.per_member = isinstance(profiles, list) or isinstance(cancels, list)
+        self.profiles = profiles if isinstance(profiles, list) else None
+        self.cancels = cancels if isinstance(cancels, list) else None
+        self.profile = profiles[0] if isinstance(profiles, list) else profiles
+        self.cancel = cancels[0] if isinstance(cancels, list) else cancels
+        self._set_gains(profiles, cancels)
         self.use_cancel = "cancel" in strategy
         self.use_spring = "stiffness" in strategy
         if isinstance(rate_ticks, bool) or not isinstance(rate_ticks, int) or rate_ticks < 1:
             raise ValueError(f"rate_ticks = {rate_ticks!r}: expected an integer >= 1")
         self.rate_ticks = rate_ticks
         self.margin_pa = margin_pa
-        p = self.profile
-        self._hp_x = _Biquad(p.lowpass_hz, dt_s, batch_size, highpass=True)  # x − x_vol
-        self._hp_v = _Biquad(p.lowpass_hz, dt_s, batch_size, highpass=True)  # v − v_vol
-        self._lp_v = _Biquad(p.lowpass_hz, dt_s, batch_size)  # v_vol, for the speed schedule
-        self.vel_alpha = 1 - math.exp(-2 * math.pi * self.profile.velocity_lowpass_hz * dt_s)
+        g = self._g
+        self._hp_x = _Biquad(g["lowpass_hz"], dt_s, batch_size, highpass=True)  # x − x_vol
+        self._hp_v = _Biquad(g["lowpass_hz"], dt_s, batch_size, highpass=True)  # v − v_vol
+        self._lp_v = _Biquad(g["lowpass_hz"], dt_s, batch_size)  # v_vol, for the speed schedule
+        self.vel_alpha = _each(lambda f: 1 - math.exp(-2 * math.pi * f * dt_s), g["velocity_lowpass_hz"])
         self.reset(batch_size)
 
+    def _set_gains(self, profiles, cancels) -> None:
+        """The profile's and the gains' numbers as floats (one set) or (B,) arrays (per member)."""
+        def get(items, name, convert=float):
+            if isinstance(items, list):
+                return np.array([convert(getattr(i, name)) for i in items])
+            return convert(getattr(items, name))
+
+        def speed(v):
+            return math.inf if v is None else float(v)
+
+        self._g = {name: get(profiles, name) for name in (
+            "stiffness_n_per_mm", "damping_n_s_per_m", "min_stiffness_n_per_mm", "max_stiffness_n_per_mm",
+            "per_tremor_deg_n_per_mm", "lowpass_hz", "velocity_lowpass_hz", "max_force_n")}
+        self._g["scheduled"] = get(profiles, "kind", lambda k: k == "scheduled")
+        # v0 = inf gives the speed factor 1/(1 + 0) = 1.0 exactly: the unscheduled case
+        self._g["voluntary_speed_deg_s"] = get(profiles, "voluntary_speed_deg_s", speed)
+        for name in ("damping_n_s_per_m", "stiffness_gain_n_per_mm", "max_force_n", "stiffness_n_per_mm"):
+            self._g["cancel_" + name] = get(cancels, name)
+
     @property
-    def base_stiffness_n_m(self) -> float:
-        """Kd at rest (no tremor, no motion): the initial request."""
-        k = self.profile.stiffness_n_per_mm if self.use_spring else self.cancel.stiffness_n_per_mm
+    def base_stiffness_n_m(self):
+        """Kd at rest (no tremor, no motion): the initial request (a float, or (B,) per member)."""
+        k = self._g["stiffness_n_per_mm" if self.use_spring else "cancel_stiffness_n_per_mm"]
         return k * N_PER_MM
 
     def reset(self, batch_size: int) -> None:
+        if self.per_member and batch_size != len(self.profiles or self.cancels):
+            raise ValueError(f"batch_size = {batch_size}: this suppressor has per-member gains for "
+                             f"{len(self.profiles or self.cancels)} members")
         self.batch_size = batch_size
         for f in (self._hp_x, self._hp_v, self._lp_v):
             f.reset(batch_size)
@@ -250,53 +293,78 @@ class Suppressor:
         return rate
 
     def step(self, meas: Measurement, tremor_m, tremor_amplitude_m, m_per_rad) -> Reference:
-        dt = self.dt_s
+        g = self._g
         force = np.zeros(self.batch_size)
         x = meas.position_m
         if self.use_cancel:
-            c = self.cancel
             tr = np.asarray(tremor_m, dtype=float)
-            force = force - (c.stiffness_gain_n_per_mm * N_PER_MM * tr + c.damping_n_s_per_m * self._rate("tremor", tr))
-            force = np.clip(force, -c.max_force_n, c.max_force_n)
+            force = force - (g["cancel_stiffness_gain_n_per_mm"] * N_PER_MM * tr
+                             + g["cancel_damping_n_s_per_m"] * self._rate("tremor", tr))
+            force = np.clip(force, -g["cancel_max_force_n"], g["cancel_max_force_n"])
         if self.use_spring:
-            p = self.profile
             v = meas.velocity_m_s
             self._vel = v.copy() if self._vel is None else self._vel + self.vel_alpha * (v - self._vel)
             dx = self._hp_x(x)  # deviation from the voluntary position (high-passed position)
             dv = self._hp_v(self._vel)  # deviation from the voluntary velocity
             vol_rate = self._lp_v(self._vel)
-            k = np.full(self.batch_size, p.stiffness_n_per_mm)
+            k = np.full(self.batch_size, g["stiffness_n_per_mm"]) if np.ndim(g["stiffness_n_per_mm"]) == 0 \
+                else g["stiffness_n_per_mm"].copy()
             speed_factor = 1.0
-            if p.kind == "scheduled":
-                amp_deg = np.degrees(np.asarray(tremor_amplitude_m, dtype=float) / m_per_rad)
-                k = np.clip(k + p.per_tremor_deg_n_per_mm * amp_deg, p.min_stiffness_n_per_mm,
-                            p.max_stiffness_n_per_mm)
-                if p.voluntary_speed_deg_s is not None:
-                    speed = np.degrees(np.abs(vol_rate) / m_per_rad)
-                    speed_factor = 1.0 / (1.0 + (speed / p.voluntary_speed_deg_s) ** 2)
-                    k = k * speed_factor
+            sched = g["scheduled"]
+            if np.any(sched):
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    amp_deg = np.degrees(np.asarray(tremor_amplitude_m, dtype=float) / m_per_rad)
+                    k_s = np.clip(k + g["per_tremor_deg_n_per_mm"] * amp_deg, g["min_stiffness_n_per_mm"],
+                                  g["max_stiffness_n_per_mm"])
+                    v0 = g["voluntary_speed_deg_s"]
+                    if np.any(np.isfinite(v0) & sched):
+                        speed = np.degrees(np.abs(vol_rate) / m_per_rad)
+                        factor = 1.0 / (1.0 + (speed / v0) ** 2)
+                        speed_factor = np.where(sched, factor, 1.0) if np.ndim(sched) else factor
+                        k_s = k_s * factor
+                k = np.where(sched, k_s, k) if np.ndim(sched) else k_s
             k = k * N_PER_MM
             raw_k = k
-            spring = -k * dx - p.damping_n_s_per_m * speed_factor * dv
+            spring = -k * dx - g["damping_n_s_per_m"] * speed_factor * dv
             # the commanded spring must be one the chambers can hold at this force
             k_lo, k_hi = reachable_stiffness(self.params, force + spring, x, self.margin_pa)
             k_clip = np.clip(k, k_lo, k_hi)
             scale = np.where(k > 0, np.minimum(k_clip / np.maximum(k, 1e-12), 1.0), 1.0)
-            force = np.clip(force + spring * scale, -p.max_force_n, p.max_force_n)
+            force = np.clip(force + spring * scale, -g["max_force_n"], g["max_force_n"])
             kd = k_clip
             self.last = {"voluntary_m": x - dx, "spring_stiffness_n_m": k_clip}
         else:
-            kd = np.full(self.batch_size, self.cancel.stiffness_n_per_mm * N_PER_MM)
+            kd = np.zeros(self.batch_size) + g["cancel_stiffness_n_per_mm"] * N_PER_MM
         k_lo, k_hi = reachable_stiffness(self.params, force, x, self.margin_pa)
         request = raw_k if self.use_spring else kd
         # stay a hair inside the reachable interval so that eq. 17's projection does not flag rounding
         kd = np.clip(kd, k_lo * (1 + 1e-9), k_hi * (1 - 1e-9))
-        max_f = self.profile.max_force_n if self.use_spring else self.cancel.max_force_n
+        max_f = g["max_force_n"] if self.use_spring else g["cancel_max_force_n"]
         # a zero stiffness request means "the softest air spring" and does not count as clipped
         self.clipped = (((request > k_hi) | ((request > 0) & (request < k_lo)))
                         | (np.abs(force) >= max_f))
         zero = np.zeros(self.batch_size)
         return Reference(force, self._rate("force", force), zero, kd, self._rate("stiffness", kd), zero.copy())
+
+
+def _members(value, cls, batch_size: int, name: str):
+    """None → the defaults; one instance → itself; a sequence → a list of B instances."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    items = list(value)
+    if len(items) != batch_size or not all(isinstance(i, cls) for i in items):
+        raise ValueError(f"{name}: expected one {cls.__name__} or a sequence of {batch_size} "
+                         f"(one per member), got {len(items)} items")
+    return items
+
+
+def _each(fn, value):
+    """fn on a float, or on each element of a (B,) array with the same scalar arithmetic."""
+    if np.ndim(value) == 0:
+        return fn(float(value))
+    return np.array([fn(float(v)) for v in value])
 
 
 __all__ = ["CancelGains", "PROFILE_KINDS", "STRATEGIES", "StiffnessProfile", "Suppressor",

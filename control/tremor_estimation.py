@@ -241,9 +241,22 @@ class _FrontEnd:
         self.count = 0
         if self.x is None:
             self.x = mean[:, None] * self.rest
-        y = self.x @ self.c + self.d * mean
-        self.x = self.x @ self.a_t + mean[:, None] * self.bv
+        # explicit row sums rather than `@`: BLAS's summation order depends on the batch size, and member b
+        # must compute the same bits in a batch of any size as alone (sims/batch.py)
+        y = _row_dot(self.x, self.c) + self.d * mean
+        self.x = _row_dot(self.x, self.a_t) + mean[:, None] * self.bv
         return y
+
+
+def _row_dot(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """x (B, n) times m (n,) or (n, k), each row summed in the same order whatever B is (a batch member
+    gives the bits it gives alone; `@` goes through BLAS, whose kernels depend on the shape)."""
+    if m.ndim == 1:
+        return (x * m).sum(axis=1)
+    out = x[:, 0, None] * m[0]
+    for j in range(1, m.shape[0]):
+        out = out + x[:, j, None] * m[j]
+    return out
 
 
 class _Base:
@@ -467,13 +480,13 @@ class BMFLCEstimator(_Base):
     def _track(self, y):
         o = self.options
         z = self.z
-        e = y - (self.w @ z).real
+        e = y - _row_dot(self.w, z).real
         self.w = self.w + (2 * o.mu) * e[:, None] * z.conj()
         p = self.w.real**2 + self.w.imag**2
         peak = self.f_k[np.argmax(p, axis=1)]
         near = np.abs(self.f_k - peak[:, None]) <= o.frequency_window_hz
         pw = np.where(near, p, 0.0)
-        self._freq = (pw @ self.f_k) / np.maximum(pw.sum(axis=1), 1e-300)
+        self._freq = _row_dot(pw, self.f_k) / np.maximum(pw.sum(axis=1), 1e-300)
         # analytic reconstruction of the fundamental's bins (below 1.5 f̂) and of the rest (harmonic), each
         # referred to the input with one gain, 1/G(f̂) and 1/G(2 f̂): per-bin gains would break the
         # cancellation between neighbouring bins' (nearly collinear) weights
@@ -481,8 +494,8 @@ class BMFLCEstimator(_Base):
         w_f = np.where(fundamental, self.w, 0.0)
         g = self.front.inverse(self._freq[:, None] * self._harm)  # (B, 2)
         zt = (z * self.ahead).T  # (K, dec)
-        y_f = (w_f @ zt) * g[:, :1]
-        y_h = ((self.w - w_f) @ zt) * g[:, 1:]
+        y_f = _row_dot(w_f, zt) * g[:, :1]
+        y_h = _row_dot(self.w - w_f, zt) * g[:, 1:]
         self._amp = self._amp + self.alpha * (np.abs(y_f[:, 0]) - self._amp)
         table = (y_f + y_h).real.T  # (dec, B)
         self.z = z * self.step

@@ -118,24 +118,9 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
     sim = simulate(scenario, controller=controller, sensors=sensors, progress=callback, poses=record_rrd)
     wall = time.perf_counter() - t0
     traces = simulation_traces(sim)
-    metrics = metrics_mod.compute(traces, scenario, stable=not sim.recording.unstable)
-    if scenario.has_wearer:
-        from orthosim.sims import tremor_metrics
-
-        if base_source == "self":
-            base_traces = traces
-        try:
-            metrics.update(tremor_metrics.compute(traces, scenario, base_traces))
-        except ValueError as exc:
-            from orthosim.sims.scenario import ScenarioError
-
-            raise ScenarioError("baseline", message=f"baseline {base_source}: {exc}") from None
-        metrics["baseline"] = base_source
-        if base_result is not None:
-            metrics["baseline_run"] = {k: base_result.metrics.get(k) for k in (
-                "tremor_amplitude_deg", "voluntary_error_deg", "resistance_n_rms", "estimator_lock_on_s",
-                "estimator_lag_ms")}
-        metrics_mod.apply_checks(metrics, scenario, stable=not sim.recording.unstable)
+    metrics = run_metrics(traces, scenario, stable=not sim.recording.unstable, baseline_traces=base_traces,
+                          baseline_source=base_source,
+                          baseline_metrics=None if base_result is None else base_result.metrics)
     simulated = len(traces) * scenario.control_dt_s
     metrics["run"] = {
         "wall_time_s": wall,
@@ -148,10 +133,21 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
         "seed": scenario.seed,
     }
     metrics["scenario_config"] = _scenario_dict(scenario)
+    if scenario.uncertainty is not None or scenario.faults:  # docs/robustness.md
+        from orthosim.sims import faults as faults_mod
+        from orthosim.sims import uncertainty as uncertainty_mod
+
+        drawn = uncertainty_mod.describe(scenario, sim.params)
+        if drawn is not None:
+            metrics["uncertainty"] = drawn
+        if scenario.faults:
+            metrics["faults"] = faults_mod.fault_metrics(traces, scenario, base_traces)
 
     out = None
     if out_dir is not None:
         out = Path(out_dir)
+        if base_result is not None and base_result.out_dir is not None and str(base_source).startswith("auto"):
+            _write_outputs(base_result.out_dir, base_result.traces, base_result.metrics)
         _write_outputs(out, traces, metrics)
         if record_rrd:
             from orthosim.sims.recording import write_recording
@@ -159,6 +155,33 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
             write_recording(out / "recording.rrd", sim.model, traces, sim.poses,
                             scenario_name=scenario.name, seed=scenario.seed)
     return RunResult(traces, metrics, scenario, out)
+
+
+def run_metrics(traces: Traces, scenario: Scenario, *, stable: bool, baseline_traces: Traces | None = None,
+                baseline_source: str | None = None, baseline_metrics: dict | None = None) -> dict[str, Any]:
+    """metrics.json's metrics of one run (without `run` and `scenario_config`), as `orthosim run`
+    computes them: the bench metrics, and for tremor scenarios the tremor metrics against
+    `baseline_traces` (`baseline_source` "self": the run is its own baseline) and the checks.
+    The batched runner (`batch.run_batch`) and `orthosim tune` call this same function."""
+    metrics = metrics_mod.compute(traces, scenario, stable=stable)
+    if scenario.has_wearer:
+        from orthosim.sims import tremor_metrics
+
+        if baseline_source == "self":
+            baseline_traces = traces
+        try:
+            metrics.update(tremor_metrics.compute(traces, scenario, baseline_traces))
+        except ValueError as exc:
+            from orthosim.sims.scenario import ScenarioError
+
+            raise ScenarioError("baseline", message=f"baseline {baseline_source}: {exc}") from None
+        metrics["baseline"] = baseline_source
+        if baseline_metrics is not None:
+            metrics["baseline_run"] = {k: baseline_metrics.get(k) for k in (
+                "tremor_amplitude_deg", "voluntary_error_deg", "resistance_n_rms", "estimator_lock_on_s",
+                "estimator_lag_ms")}
+        metrics_mod.apply_checks(metrics, scenario, stable=stable)
+    return metrics
 
 
 def simulation_traces(sim) -> Traces:
@@ -187,12 +210,16 @@ def _baseline(scenario: Scenario, baseline, out_dir, progress):
     if text == "auto":
         if scenario.orthosis_mode == "off":
             return None, "self", None
-        off = dataclasses.replace(scenario, orthosis_mode="off", baseline="none", checks=())
+        # the same plant (the same [uncertainty] draw) without the orthosis, hence without its faults
+        off = dataclasses.replace(scenario, orthosis_mode="off", baseline="none", checks=(), faults=())
         sub = None if out_dir is None else Path(out_dir) / "baseline"
         cb = progress if callable(progress) else (
             ProgressBar(f"{scenario.name} (baseline, orthosis off)", off.settle_s + off.duration_s)
             if progress else None)
-        result = run_scenario(off, out_dir=sub, rrd=False, progress=cb or False)
+        # written to DIR/baseline/ only once the main run has finished too (run_scenario), so that an
+        # error or Ctrl-C in the main run leaves no files
+        result = run_scenario(off, rrd=False, progress=cb or False)
+        result.out_dir = sub
         return result.traces, "auto (same scenario and seed, orthosis.mode = off)", result
     path = Path(text).expanduser()
     csv = path / "traces.csv" if path.is_dir() else path

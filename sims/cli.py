@@ -33,11 +33,13 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.add_parser("info", help="versions, plugin library and whether orthosim.pneumatic is registered")
     from orthosim.sims import commands  # `run` and `list` (sims/commands.py)
     from orthosim.sims.check import add_check_subcommand  # `check` (sims/check.py)
+    from orthosim.sims.tune import add_tune_subcommand  # `tune` (sims/tune.py)
     from orthosim.sims.view import add_view_subcommand  # `view` (sims/view.py)
 
     commands.add_subparsers(sub)
     add_view_subcommand(sub)
     add_check_subcommand(sub)
+    add_tune_subcommand(sub)
     return parser
 
 
@@ -79,6 +81,10 @@ def main(argv: list[str] | None = None) -> int:
         from orthosim.sims.check import cmd_check
 
         return cmd_check(args)
+    if args.command == "tune":
+        from orthosim.sims.tune import cmd_tune
+
+        return cmd_tune(args)
     parser.error(f"unknown command {args.command!r}")
     return 2
 

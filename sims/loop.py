@@ -42,6 +42,100 @@ class RunError(RuntimeError):
     """The run could not be set up or carried out (model does not load, plugin missing, …)."""
 
 
+class SimulationDiverged(RunError):
+    """The simulation blew up: a non-finite or out-of-bounds state, or a MuJoCo warning (bad qpos / qvel /
+    qacc / ctrl, full contact or constraint buffers). The message names the time, the quantity and its
+    value; `run_scenario` writes no files then (docs/robustness.md, "Guards")."""
+
+    def __init__(self, time_s: float, quantity: str, value, detail: str = ""):
+        self.time_s, self.quantity, self.value = float(time_s), quantity, value
+        shown = f"{value:.6g}" if isinstance(value, (float, int, np.floating, np.integer)) else str(value)
+        super().__init__(f"simulation diverged at t = {self.time_s:.4f} s: {quantity} = {shown}"
+                         + (f" ({detail})" if detail else ""))
+
+
+#: Simulated time between two guard checks (whole ticks, at least one: 10 ticks at 2 kHz); a blow-up is
+#: named at the first check after it.
+GUARD_INTERVAL_S = 0.005
+#: MuJoCo warnings that end a run (MuJoCo resets or zeroes the state for the first four).
+FATAL_WARNINGS = {
+    "mjWARN_BADQACC": "bad qacc: MuJoCo reset the simulation",
+    "mjWARN_BADQPOS": "bad qpos: MuJoCo reset the simulation",
+    "mjWARN_BADQVEL": "bad qvel: MuJoCo reset the simulation",
+    "mjWARN_BADCTRL": "bad ctrl (non-finite or huge): MuJoCo zeroed data.ctrl",
+    "mjWARN_CONTACTFULL": "contact buffer full",
+    "mjWARN_CNSTRFULL": "constraint buffer full",
+}
+#: Bounds beyond which the state counts as exploding: chamber pressure (absolute) above
+#: GUARD_PRESSURE_SUPPLIES × supply or below −atm; |spool| above GUARD_SPOOL; |qvel| above GUARD_QVEL.
+GUARD_PRESSURE_SUPPLIES = 10.0
+GUARD_SPOOL = 10.0
+GUARD_QVEL = 1e4
+
+
+class Guard:
+    """Cheap divergence checks on a `MujocoPlant` (B = 1): `check(time_s)` raises `SimulationDiverged`."""
+
+    def __init__(self, plant: "MujocoPlant"):
+        m, d = plant.model, plant.data
+        self.data = d
+        params = PneumaticParams.from_model(m, 0)
+        atm = params.supply.atm_pressure
+        self.p_lo, self.p_hi = -2 * atm, GUARD_PRESSURE_SUPPLIES * params.supply.supply_pressure - atm
+        self.p_idx, self.z_idx = plant.pressure_idx, plant.spool_idx
+        self.act_names = [f"act[{i}]" for i in range(m.na)]
+        for j, c in enumerate("ab"):
+            for off, what in enumerate(("gauge pressure (Pa)", "spool", "supply air drawn (kg)")):
+                self.act_names[int(plant.pressure_idx[j]) + off] = f"chamber {c} {what}"
+        self.q_names = [f"qpos[{i}]" for i in range(m.nq)]
+        self.v_names = [f"qvel[{i}]" for i in range(m.nv)]
+        for j in range(m.njnt):
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint {j}"
+            self.q_names[int(m.jnt_qposadr[j])] = f"qpos of joint '{name}'"
+            self.v_names[int(m.jnt_dofadr[j])] = f"qvel of joint '{name}'"
+        self.warnings = [(int(getattr(mujoco.mjtWarning, w)), w, text) for w, text in FATAL_WARNINGS.items()]
+        self.seen = [int(d.warning[i].number) for i, _, _ in self.warnings]
+        self.actuator_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, i) or f"actuator {i}"
+                               for i in range(m.nu)]
+
+    def check(self, time_s: float) -> None:
+        d = self.data
+        for (i, name, text), seen in zip(self.warnings, self.seen):
+            if d.warning[i].number > seen:
+                info = int(d.warning[i].lastinfo)
+                where = (f"actuator '{self.actuator_names[info]}'" if name == "mjWARN_BADCTRL"
+                         and 0 <= info < len(self.actuator_names) else f"lastinfo {info}")
+                raise SimulationDiverged(time_s, f"MuJoCo warning {name}", int(d.warning[i].number),
+                                         f"{text}; {where}")
+        for arr, names in ((d.act, self.act_names), (d.qpos, self.q_names), (d.qvel, self.v_names)):
+            ok = np.isfinite(arr)
+            if not ok.all():
+                i = int(np.argmin(ok))
+                raise SimulationDiverged(time_s, names[i], float(arr[i]), "not finite")
+        p = d.act[self.p_idx]
+        bad = (p > self.p_hi) | (p < self.p_lo)
+        if bad.any():
+            i = int(self.p_idx[int(np.argmax(bad))])
+            raise SimulationDiverged(time_s, self.act_names[i], float(d.act[i]),
+                                     f"outside [{self.p_lo:.4g}, {self.p_hi:.4g}] Pa gauge: -atm to "
+                                     f"{GUARD_PRESSURE_SUPPLIES:g} x supply absolute")
+        z = np.abs(d.act[self.z_idx])
+        if (z > GUARD_SPOOL).any():
+            i = int(self.z_idx[int(np.argmax(z))])
+            raise SimulationDiverged(time_s, self.act_names[i], float(d.act[i]), f"|spool| > {GUARD_SPOOL:g}")
+        v = np.abs(d.qvel)
+        if v.size and v.max() > GUARD_QVEL:
+            i = int(np.argmax(v))
+            raise SimulationDiverged(time_s, self.v_names[i], float(d.qvel[i]), f"|qvel| > {GUARD_QVEL:g}")
+
+
+def make_guard(plant) -> "Callable[[float], None] | None":
+    """The plant's `Guard.check` (None for plants without one MjData, e.g. a batch plant)."""
+    if not isinstance(plant, MujocoPlant):
+        return None
+    return Guard(plant).check
+
+
 # ----------------------------------------------------------------------------------------------------
 # Model
 
@@ -69,6 +163,10 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
         except ValueError as exc:
             raise ScenarioError("plant", message=f"plant: {exc}") from None
         params.write_spec(spec)
+    if scenario.uncertainty is not None:  # the true plant of this run's draw (docs/robustness.md)
+        from orthosim.sims.uncertainty import apply_to_spec
+
+        apply_to_spec(spec, scenario)
     try:
         return spec.compile()
     except ValueError as exc:
@@ -258,7 +356,7 @@ class Recording:
 
 def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, vent: bool = False,
              load_commands: np.ndarray | None = None,
-             progress: Callable[[int, int], None] | None = None, sampler=None) -> Recording:
+             progress: Callable[[int, int], None] | None = None, sampler=None, faults=None) -> Recording:
     """Drive `plant` for len(refs.times_s) control ticks of `nstep` physics steps each.
 
     `controller.step(Measurement, Reference) -> ControlOutput` and `sensors.measure(time_s, pressure
@@ -277,6 +375,9 @@ def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, ve
     measure = None if vent else sensors.measure
     step = None if vent else controller.step
     times = refs.times_s.tolist()
+    guard = make_guard(plant)
+    dt_tick = nstep * float(plant.model.opt.timestep) if guard is not None else 0.0
+    guard_every = max(1, round(GUARD_INTERVAL_S / dt_tick)) if guard is not None else 1
     sample = None if sampler is None else sampler.maybe_record
     for k in range(n):
         s = read()
@@ -286,10 +387,16 @@ def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, ve
             meas, out = None, vent_out
         else:
             meas = measure(times[k], s.pressure_pa, s.piston_position_m)
+            if faults is not None:  # `faults.FaultSchedule`: sensor faults, plant fault inputs
+                meas = faults.measurement(k, meas)
             out = step(meas, at(k))
+            if faults is not None:  # a stuck valve
+                out = faults.command(k, out)
         apply(out.valve_command, None if load_commands is None else load_commands[k])
         record(k, s, out, meas)
         advance(nstep)
+        if guard is not None and (k % guard_every == guard_every - 1 or k == n - 1):
+            guard(times[k] + dt_tick)
         if progress is not None and k % every == 0:
             progress(k, n)
     if progress is not None:
@@ -298,6 +405,25 @@ def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, ve
     rec.time_s[:] = refs.times_s  # the exact tick times (data.time accumulates rounding, ~1e-13 s)
     rec.unstable = plant.unstable()
     return rec
+
+
+def nominal_params(scenario: Scenario, params: PneumaticParams) -> PneumaticParams:
+    """The parameters the controller and the strategy use: the model's, or with `[uncertainty]` the
+    nominal ones (the model then carries the run's perturbed plant; sims/uncertainty.py)."""
+    if scenario.uncertainty is None:
+        return params
+    from orthosim.sims.uncertainty import nominal_params as nominal
+
+    return nominal(scenario, params)
+
+
+def _fault_schedule(scenario: Scenario, times: np.ndarray, plant):
+    """The scenario's `[[faults]]` as a per-tick `faults.FaultSchedule` (None without faults)."""
+    if not scenario.faults:
+        return None
+    from orthosim.sims.faults import make_schedule
+
+    return make_schedule(scenario, times, plant)
 
 
 def desired_mean_pressures(params: PneumaticParams, force_n: float, stiffness_n_m: float,
@@ -342,7 +468,12 @@ def make_controller_and_sensors(scenario: Scenario, params: PneumaticParams, bat
     try:
         controller = make_controller(scenario.controller.type, params, dt, batch_size,
                                      **scenario.controller.options_dict)
-        sensors = SensorSuite(SensorConfig(**dict(scenario.sensors)), dt, batch_size, scenario.seed)
+        config = SensorConfig(**dict(scenario.sensors))
+        if scenario.uncertainty is not None:
+            from orthosim.sims.uncertainty import sensor_config
+
+            config = sensor_config(scenario)
+        sensors = SensorSuite(config, dt, batch_size, scenario.seed)
     except (ValueError, TypeError) as exc:
         raise ScenarioError("controller", message=f"controller/sensors: {exc}") from None
     return controller, sensors
@@ -362,19 +493,20 @@ def simulate(scenario: Scenario, *, controller=None, sensors=None,
     nstep = steps_per_tick(model, scenario.control_rate_hz)
     plant = MujocoPlant(model)
     params = PneumaticParams.from_model(model, 0)
+    nominal = nominal_params(scenario, params)  # what the controller believes
     times = tick_times(scenario)
     refs = ReferenceTable(scenario, times, plant.batch_size)
     _check_load_range(scenario, params)
     vent = scenario.orthosis_mode == "off"
     if not vent and (controller is None or sensors is None):
-        made_controller, made_sensors = make_controller_and_sensors(scenario, params, plant.batch_size)
+        made_controller, made_sensors = make_controller_and_sensors(scenario, nominal, plant.batch_size)
         controller = controller or made_controller
         sensors = sensors or made_sensors
     x0 = refs.load_position_m[0]
     if vent:
         gauge = np.zeros((1, 2))
     else:
-        gauge = (desired_mean_pressures(params, refs.mean_force_n, refs.mean_stiffness_n_m, x0[0])
+        gauge = (desired_mean_pressures(nominal, refs.mean_force_n, refs.mean_stiffness_n_m, x0[0])
                  - params.supply.atm_pressure)[None, :]
         controller.reset(plant.batch_size)
     plant.reset(float(times[0]) if len(times) else 0.0, gauge, x0)
@@ -385,7 +517,7 @@ def simulate(scenario: Scenario, *, controller=None, sensors=None,
 
         sampler = PoseSampler(model, control_rate_hz=scenario.control_rate_hz, n_ticks=len(times))
     rec = run_loop(plant, controller, sensors, refs, nstep, vent=vent, load_commands=loads,
-                   progress=progress, sampler=sampler)
+                   progress=progress, sampler=sampler, faults=_fault_schedule(scenario, times, plant))
     return Simulation(rec, refs, params, model, nstep, scenario, sampler)
 
 
@@ -569,7 +701,7 @@ def make_estimator_and_suppressor(scenario: Scenario, params: PneumaticParams, b
 
 def run_tremor_loop(plant: ForearmPlant, controller, sensors, estimator, suppressor, refs,
                     wearer_ctrl: np.ndarray, geometry: ArmGeometry, nstep: int, *, vent: bool = False,
-                    progress: Callable[[int, int], None] | None = None, sampler=None):
+                    progress: Callable[[int, int], None] | None = None, sampler=None, faults=None):
     """The tremor closed loop: per tick, read the plant; sensors; the wrist angle reconstructed from the
     measured piston position (the orthosis cannot see the joint) goes to the tremor estimator; the
     suppression strategy turns estimate and sensors into (Fd, Kd), stored in `refs`
@@ -593,12 +725,17 @@ def run_tremor_loop(plant: ForearmPlant, controller, sensors, estimator, suppres
     g_xp, g_q, g_arm = geometry.xp_m, geometry.wrist_rad, geometry.moment_arm_m
     interp = np.interp
     times = refs.times_s.tolist()
+    guard = make_guard(plant)
+    dt_tick = nstep * float(plant.model.opt.timestep) if guard is not None else 0.0
+    guard_every = max(1, round(GUARD_INTERVAL_S / dt_tick)) if guard is not None else 1
     sample = None if sampler is None else sampler.maybe_record
     for k in range(n):
         s = read()
         if sample is not None:
             sample(times[k], plant.data)
         meas = measure(times[k], s.pressure_pa, s.piston_position_m)
+        if faults is not None:  # `faults.FaultSchedule`: sensor faults, plant fault inputs
+            meas = faults.measurement(k, meas)
         wrist = interp(meas.position_m, g_xp, g_q)
         est = update(wrist)
         if vent:
@@ -609,11 +746,15 @@ def run_tremor_loop(plant: ForearmPlant, controller, sensors, estimator, suppres
             store(k, ref)
             out = step(meas, ref)
             out.clipped = out.clipped | suppressor.clipped
+            if faults is not None:  # a stuck valve
+                out = faults.command(k, out)
         apply(out.valve_command, wearer_ctrl[k])
         record(k, s, out, meas)
         wrist_meas[k] = wrist
         est_x[k], est_f[k], est_a[k] = est.tremor, est.frequency_hz, est.amplitude
         advance(nstep)
+        if guard is not None and (k % guard_every == guard_every - 1 or k == n - 1):
+            guard(times[k] + dt_tick)
         if progress is not None and k % every == 0:
             progress(k, n)
     if progress is not None:
@@ -633,15 +774,16 @@ def simulate_wearer(scenario: Scenario, model: mujoco.MjModel, *, controller=Non
     nstep = steps_per_tick(model, scenario.control_rate_hz)
     plant = ForearmPlant(model)
     params = PneumaticParams.from_model(model, 0)
+    nominal = nominal_params(scenario, params)  # what the controller believes
     times = tick_times(scenario)
     b = plant.batch_size
     geometry = ArmGeometry.from_model(model, plant)
     angle, velocity, torque, freq, ctrl = make_wearer(scenario, times, geometry, b)
     vent = scenario.orthosis_mode == "off"
-    made_estimator, suppressor = make_estimator_and_suppressor(scenario, params, b)
+    made_estimator, suppressor = make_estimator_and_suppressor(scenario, nominal, b)
     estimator = estimator or made_estimator
     if controller is None or sensors is None:
-        made_controller, made_sensors = make_controller_and_sensors(scenario, params, b)
+        made_controller, made_sensors = make_controller_and_sensors(scenario, nominal, b)
         controller = controller or made_controller
         sensors = sensors or made_sensors
     x0 = geometry.xp_from_wrist(angle[:1])
@@ -649,7 +791,7 @@ def simulate_wearer(scenario: Scenario, model: mujoco.MjModel, *, controller=Non
     if vent:
         gauge = np.zeros((1, 2))
     else:
-        gauge = (desired_mean_pressures(params, 0.0, suppressor.base_stiffness_n_m, float(x0[0]))
+        gauge = (desired_mean_pressures(nominal, 0.0, suppressor.base_stiffness_n_m, float(x0[0]))
                  - params.supply.atm_pressure)[None, :]
         controller.reset(b)
         suppressor.reset(b)
@@ -663,7 +805,7 @@ def simulate_wearer(scenario: Scenario, model: mujoco.MjModel, *, controller=Non
         sampler = PoseSampler(model, control_rate_hz=scenario.control_rate_hz, n_ticks=len(times))
     rec, (wrist_meas, est_x, est_f, est_a) = run_tremor_loop(
         plant, controller, sensors, estimator, suppressor, refs, ctrl, geometry, nstep, vent=vent,
-        progress=progress, sampler=sampler)
+        progress=progress, sampler=sampler, faults=_fault_schedule(scenario, times, plant))
     sim = Simulation(rec, refs, params, model, nstep, scenario, sampler)
     sim.wearer = WearerRun(angle, velocity, torque, freq, ctrl, geometry, wrist_meas, est_x, est_f, est_a)
     return sim
@@ -699,6 +841,6 @@ def _check_load_range(scenario: Scenario, params: PneumaticParams) -> None:
                             f"({half * 1e3:g} mm)")
 
 
-__all__ = ["ArmGeometry", "ForearmPlant", "WearerRun", "make_wearer", "run_tremor_loop", "simulate_wearer",
+__all__ = ["Guard", "SimulationDiverged", "make_guard", "ArmGeometry", "ForearmPlant", "WearerRun", "make_wearer", "run_tremor_loop", "simulate_wearer",
            "wearer_columns", "MujocoPlant", "PlantState", "Recording", "RunError", "Simulation", "build_model",
            "desired_mean_pressures", "run_loop", "simulate", "steps_per_tick", "tick_times"]

@@ -175,6 +175,9 @@ class Scenario:
     cancel: Any = None  # orthosim.control.suppression.CancelGains
     baseline: str = "auto"  # "auto" | "none" | a run folder with traces.csv
     lock_on_s: float = 2.0  # tremor metrics ignore t < lock_on_s
+    # robustness (docs/robustness.md): plant uncertainty sampled per run, and faults injected mid-run
+    uncertainty: Any = None  # orthosim.sims.uncertainty.Uncertainty, or None
+    faults: tuple[Any, ...] = ()  # orthosim.sims.faults.Fault, in file order
 
     @property
     def has_wearer(self) -> bool:
@@ -298,7 +301,7 @@ def _positive_time(key: str, value: Any) -> None:
 
 _TOP_KEYS = ("name", "description", "model", "duration_s", "seed", "control_rate_hz", "settle_s",
              "physics", "reference", "load", "controller", "sensors", "orthosis", "plant", "metrics",
-             "checks", "tremor", "voluntary", "baseline")
+             "checks", "tremor", "voluntary", "baseline", "uncertainty", "faults")
 _BENCH_ONLY_KEYS = ("reference", "load")
 _WEARER_ONLY_KEYS = ("tremor", "voluntary", "baseline")
 _ORTHOSIS_WEARER_KEYS = ("strategy", "estimator", "profile", "cancel")
@@ -591,8 +594,22 @@ def _validate(data: Mapping[str, Any], default_name: str, source: str | None) ->
         physics=_physics(top.sub("physics")), force=force, stiffness=stiffness,
         load=_load(top.sub("load"), nyquist), controller=_controller(top.sub("controller")),
         sensors=_sensors(top.sub("sensors")), orthosis_mode=mode, plant=_plant(top.sub("plant")),
-        checks=_checks(top.sub("checks")), source=source, **extra,
+        checks=_checks(top.sub("checks")), source=source, **extra, **_robustness(top, duration),
     )
+
+
+def _robustness(top: _Table, duration_s: float) -> dict[str, Any]:
+    """`[uncertainty]` and `[[faults]]` (sims/uncertainty.py, sims/faults.py), only when given."""
+    out: dict[str, Any] = {}
+    if top.has("uncertainty"):
+        from orthosim.sims.uncertainty import parse
+
+        out["uncertainty"] = parse(top.data["uncertainty"])
+    if top.has("faults"):
+        from orthosim.sims.faults import parse_faults
+
+        out["faults"] = parse_faults(top.data["faults"], duration_s)
+    return out
 
 
 def _wearer_classes():

@@ -91,3 +91,55 @@ def test_random_states_cover_every_regime():
             assert (port, direction, "band") in seen
     assert ("supply", "in", "sonic") in seen and ("exhaust", "out", "sonic") in seen
     assert {"closed", "dead zone", "open", "beyond stroke", "inside stroke"} <= seen
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_act_dot_with_the_fault_inputs_equals_the_reference(seed):
+    """dynprm[1] (leak area to the atmosphere) and dynprm[2] (supply pressure change) nonzero, including a
+    vented chamber, a supply at or below atmosphere, and negative/NaN areas (= no leak)."""
+    model = mujoco.MjModel.from_xml_path(str(BENCH))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(100 + seed)
+    n = 0
+    for act, xp, xp_dot, ctrl, params in _random_states(model, data, rng, 1500):
+        leak = rng.choice([0.0, rng.uniform(0, 2e-6), 5e-5, -1e-6, np.nan], size=2, p=[0.2, 0.4, 0.2, 0.1, 0.1])
+        dps = rng.choice([0.0, rng.uniform(-6e5, 1e5), -1e6], size=2, p=[0.2, 0.7, 0.1])
+        model.actuator_dynprm[:2, 1] = leak
+        model.actuator_dynprm[:2, 2] = dps
+        mujoco.mj_forward(model, data)
+        ref = pn.act_dot(params, act, xp, xp_dot, ctrl, ctrlrange=tuple(model.actuator_ctrlrange[0]),
+                         leak_area_m2=leak, supply_change_pa=dps)
+        got = data.act_dot.reshape(2, 3)
+        p = act[:, 0] + params.supply.atm_pressure
+        rt = params.gas.gas_constant * params.gas.temperature
+        v = np.array(pn.chamber_volumes(params, xp))
+        leak_ok = np.where(leak > 0, leak, 0.0)
+        mdot_leak, _ = pn.valve_mass_flow(params, p, -np.ones(2))  # exhaust flow per unit of full area
+        area = np.abs(np.asarray(pn.valve_area(params, -1.0)))
+        scale = _pressure_rate_scale(params, act, xp, xp_dot) + rt / v * 1.4 * np.abs(mdot_leak) / area * leak_ok
+        np.testing.assert_allclose(got[:, 0], ref[:, 0], rtol=1e-10, atol=1e-10 * scale.max() + 1e-300)
+        np.testing.assert_allclose(got[:, 1], ref[:, 1], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(got[:, 2], ref[:, 2], rtol=1e-10, atol=1e-22)
+        n += 1
+    model.actuator_dynprm[:2, 1:3] = 0
+    assert n == 1500
+
+
+def test_fault_inputs_at_zero_change_nothing_and_a_vent_drains_the_chamber():
+    model = mujoco.MjModel.from_xml_path(str(BENCH))
+    data = mujoco.MjData(model)
+    params = pn.PneumaticParams.from_model(model)
+    assert np.all(model.actuator_dynprm[:2, 1:3] == 0)  # MJCF default: dynprm = 1 0 0 …; slot 0 unused
+    data.act[:] = [3e5, 0.0, 0.0, 2e5, 0.5, 0.0]
+    mujoco.mj_forward(model, data)
+    before = data.act_dot.copy()
+    model.actuator_dynprm[0, 1] = 1e-5  # chamber a vented
+    model.actuator_dynprm[1, 2] = -2e5  # chamber b's supply 2 bar lower
+    mujoco.mj_forward(model, data)
+    assert data.act_dot[0] < before[0] - 1e6  # chamber a loses pressure fast
+    assert 0 < data.act_dot[3] < before[3]  # chamber b fills more slowly
+    assert data.act_dot[5] < before[5]
+    np.testing.assert_array_equal(data.act_dot[[1, 2, 4]], before[[1, 2, 4]])
+    model.actuator_dynprm[:2, 1:3] = 0
+    mujoco.mj_forward(model, data)
+    np.testing.assert_array_equal(data.act_dot, before)

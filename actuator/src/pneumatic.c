@@ -141,19 +141,25 @@ static double valve_area(const Pneumatic* c, double z) {
   return sign * unsigned_valve_area(c->valve_area, fmin(fabs(z), 1));
 }
 
-/* eq. 13: mass flow into the chamber (kg/s) through a valve at spool position z, with the chamber at
- * absolute pressure P; the port is the supply for z > 0 and the exhaust (atmosphere) for z < 0 */
-static double valve_mass_flow(const Pneumatic* c, double z, double pressure_pa) {
-  if (z == 0) {
-    return 0;
-  }
-  double area_m2 = fabs(valve_area(c, z));
+/* eq. 13 through an opening of area A (m^2) between the chamber at absolute pressure P and a port at
+ * absolute pressure port_pa (> 0): mass flow into the chamber (kg/s), following the pressure difference */
+static double orifice_mass_flow(const Pneumatic* c, double area_m2, double pressure_pa, double port_pa) {
   double p_plus_pa = fmax(pressure_pa, 0);      /* P+ = max(P, 0) */
-  double port_pa = z > 0 ? c->supply_pressure_pa : c->atm_pressure_pa;
   if (port_pa >= p_plus_pa) {
     return area_m2 * mass_flow_parameter(c, port_pa, p_plus_pa);      /* into the chamber */
   }
   return -(area_m2 * mass_flow_parameter(c, p_plus_pa, port_pa));     /* out of the chamber */
+}
+
+/* eq. 13: mass flow into the chamber (kg/s) through a valve at spool position z, with the chamber at
+ * absolute pressure P; the port is the supply (at supply_pa) for z > 0 and the exhaust (atmosphere)
+ * for z < 0 */
+static double valve_mass_flow(const Pneumatic* c, double z, double pressure_pa, double supply_pa) {
+  if (z == 0) {
+    return 0;
+  }
+  double area_m2 = fabs(valve_area(c, z));
+  return orifice_mass_flow(c, area_m2, pressure_pa, z > 0 ? supply_pa : c->atm_pressure_pa);
 }
 
 /* eq. 1 with separate exponents: dP/dt (Pa/s) */
@@ -490,8 +496,21 @@ static void pneumatic_act_dot(const mjModel* m, mjData* d, int instance) {
     int adr = m->actuator_actadr[i];
     double pressure_pa = d->act[adr] + c->atm_pressure_pa;           /* absolute */
     double z = d->act[adr + 1];
-    double mdot_kg_s = valve_mass_flow(c, z, pressure_pa);           /* eq. 13-15 */
-    d->act_dot[adr] = pressure_rate(c, pressure_pa, mdot_kg_s, volume_m3[j],
+    /* runtime fault inputs, docs/pneumatic.md "Extras, default off": dynprm[1] = leak area to the
+     * atmosphere (m^2; <= 0 or NaN: none), dynprm[2] = change of this chamber's supply pressure (Pa;
+     * the supply port stays at or above atmosphere) */
+    const mjtNum* fault = m->actuator_dynprm + mjNDYN * i;
+    double leak_m2 = fault[1] > 0 ? fault[1] : 0;
+    double supply_pa = c->supply_pressure_pa + fault[2];
+    if (!(supply_pa > c->atm_pressure_pa)) {
+      supply_pa = c->atm_pressure_pa;
+    }
+    double mdot_kg_s = valve_mass_flow(c, z, pressure_pa, supply_pa);  /* eq. 13-15 */
+    double mdot_in_kg_s = mdot_kg_s;
+    if (leak_m2 > 0) {
+      mdot_in_kg_s += orifice_mass_flow(c, leak_m2, pressure_pa, c->atm_pressure_pa);
+    }
+    d->act_dot[adr] = pressure_rate(c, pressure_pa, mdot_in_kg_s, volume_m3[j],
                                     volume_rate_m3_s[j]);            /* eq. 1 */
     d->act_dot[adr + 1] = spool_rate(c, m, d, i, z);                 /* eq. 12 */
     d->act_dot[adr + 2] = z > 0 ? mdot_kg_s : 0;                     /* supply draw */

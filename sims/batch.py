@@ -1,0 +1,276 @@
+"""The batched closed loop: B simulations of one model advanced together on `mujoco.batch.Batch`.
+
+`BatchForearmPlant` implements the four plant operations of `loop.ForearmPlant` (reset / read / apply /
+advance, plus `unstable`) over a `mujoco.batch.Batch`, so `loop.run_tremor_loop` drives it unchanged:
+the same sensors, estimator, suppression strategy and controller code as a single run, on arrays with
+a leading batch axis B. The physics of each tick runs on the batch's threads with the GIL released.
+
+Per member: the seed (sensor noise: `default_rng(seed)` per member as a single run's `SensorSuite`;
+tremor: `wearer.member_rng(seed, 0)` as a single run), the tremor and voluntary tables, the stiffness
+profile and the cancellation gains (per-member arrays inside `Suppressor`). Shared by the batch (one
+model, one rate, one controller and estimator): see `SHARED_FIELDS`.
+
+Exactness: `Batch.step(nstep, stage=mjSTAGE_VEL)` leaves tendon lengths and velocities at the new state,
+as the single plant's `mj_step` + `mj_fwdPosition` + `mj_fwdVelocity`; the batch is bit-identical to a
+loop over MjData (DESIGN.md), and the Python side is elementwise over B, so member i reproduces the
+single run of its scenario (tests/test_batch.py holds this to 1e-12).
+
+    sims, = simulate_batch([scenario] * 16)              # list of loop.Simulation, one per member
+    results = run_batch(scenarios)                      # [(Traces, metrics dict)] as `orthosim run`
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from orthosim.actuator import PneumaticParams
+from orthosim.control.sensors import SensorConfig, SensorSuite
+from orthosim.sims.loop import (ArmGeometry, ForearmPlant, PlantState, Recording, RunError, Simulation,
+                                WearerRun, desired_mean_pressures, make_wearer, run_tremor_loop,
+                                steps_per_tick, tick_times, build_model, _wearer_modules)
+from orthosim.sims.scenario import Scenario, ScenarioError
+
+# Scenario fields that must be equal across a batch (one model, one loop); the others may differ.
+SHARED_FIELDS = ("duration_s", "settle_s", "control_rate_hz", "physics", "controller", "sensors",
+                 "orthosis_mode", "plant", "strategy", "estimator", "estimator_options")
+
+
+class BatchForearmPlant:
+    """`ForearmPlant`'s operations over B simulations of a `mujoco.batch.Batch` (nthread 0: all CPUs)."""
+
+    def __init__(self, model: mujoco.MjModel, batch_size: int, nthread: int = 0):
+        if batch_size < 1:
+            raise ValueError(f"batch_size = {batch_size}: expected >= 1")
+        single = ForearmPlant(model)  # finds chambers, tendon, driven joint and wearer actuators
+        for name in ("model", "chambers", "pressure_idx", "spool_idx", "mass_idx", "tendon", "range_centre_m",
+                     "load_actuator", "joint", "qpos_adr", "dof_adr", "atm_pa", "wearer_actuators",
+                     "muscle_joints"):
+            setattr(self, name, getattr(single, name))
+        self.batch_size = batch_size
+        self.data = None  # no MjData per member (pose sampling is a single-run feature)
+        self.batch = b = mujoco.batch.Batch(model, batch_size, nthread)
+        self._time, self._act, self._qpos = b.bind("time"), b.bind("act"), b.bind("qpos")
+        self._qvel, self._ctrl = b.bind("qvel"), b.bind("ctrl")
+        self._ten_length, self._ten_velocity = b.bind("ten_length"), b.bind("ten_velocity")
+
+    def reset(self, time_s: float, gauge_pressure_pa: np.ndarray, joint_position: np.ndarray,
+              wearer_ctrl: np.ndarray | None = None, qpos: np.ndarray | None = None) -> None:
+        """As `ForearmPlant.reset` per member: gauge (B, 2), joint (B,), wearer_ctrl (B, 3), qpos (nq,)."""
+        b = self.batch
+        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._time[:] = time_s
+        self._act[:, self.pressure_idx] = gauge_pressure_pa
+        if qpos is not None:
+            self._qpos[:] = qpos
+        self._qpos[:, self.qpos_adr] = joint_position
+        if wearer_ctrl is not None:
+            self._ctrl[:, self.wearer_actuators] = wearer_ctrl
+        b.forward()
+
+    def read(self) -> PlantState:
+        act = self._act
+        t = self.tendon
+        return PlantState(
+            float(self._time[0]),
+            act[:, self.pressure_idx] + self.atm_pa,
+            act[:, self.spool_idx],
+            act[:, self.mass_idx],
+            self._ten_length[:, t] - self.range_centre_m,
+            self._ten_velocity[:, t].copy(),
+            self._qpos[:, self.qpos_adr].copy(),
+            self._qvel[:, self.dof_adr].copy(),
+        )
+
+    def apply(self, valve_command: np.ndarray, wearer_ctrl: np.ndarray | None) -> None:
+        self._ctrl[:, self.chambers] = valve_command
+        if wearer_ctrl is not None:
+            self._ctrl[:, self.wearer_actuators] = wearer_ctrl
+
+    def advance(self, nstep: int) -> None:
+        """N physics steps on every member; kinematics and tendon velocities at the new state."""
+        self.batch.step(nstep=nstep, stage=mujoco.mjtStage.mjSTAGE_VEL)
+
+    def unstable(self) -> np.ndarray:
+        """(B,) bool: MuJoCo flagged a bad acceleration, or the state is not finite."""
+        bad = self.batch.warning[:, int(mujoco.mjtWarning.mjWARN_BADQACC), 1] > 0
+        return bad | ~np.all(np.isfinite(self._act), axis=1) | ~np.all(np.isfinite(self._qpos), axis=1)
+
+
+class MemberSeededSensors(SensorSuite):
+    """`SensorSuite` whose member b draws its noise from `default_rng(seeds[b])`, exactly the stream
+    a single run with that seed draws (the block of B members is assembled member by member)."""
+
+    def __init__(self, config: SensorConfig, dt_s: float, seeds: Sequence[int]):
+        super().__init__(config, dt_s, len(seeds), seed=None)
+        self.seeds = [int(s) for s in seeds]
+        self._rngs = [np.random.default_rng(s) for s in self.seeds]
+
+    def reset(self, seed=None) -> None:
+        if seed is not None:
+            self.seeds = [int(s) for s in np.broadcast_to(seed, (self.batch_size,))]
+        self._rngs = [np.random.default_rng(s) for s in self.seeds]
+        super().reset()
+
+    def _noise(self):
+        if self._i >= len(self._block_p):
+            n, b, c = self.config.noise_block, self.batch_size, self.config
+            bp, bx = np.empty((n, b, 2)), np.empty((n, b))
+            for i, rng in enumerate(self._rngs):
+                bp[:, i, :] = rng.standard_normal((n, 2)) * c.pressure_noise_pa
+                bx[:, i] = rng.standard_normal(n) * c.position_noise_m
+            self._block_p, self._block_x, self._i = bp, bx, 0
+        i = self._i
+        self._i += 1
+        return self._block_p[i], self._block_x[i]
+
+
+def check_batchable(scenarios: Sequence[Scenario]) -> None:
+    """Raise `ScenarioError` naming the first field that differs where a batch needs one value."""
+    if not scenarios:
+        raise ValueError("an empty batch: expected at least one scenario")
+    s0 = scenarios[0]
+    if not s0.has_wearer:
+        raise ScenarioError("model", s0.model, "a model with a wearer (forearm_orthosis) for a batched run")
+    for s in scenarios[1:]:
+        if s.model_path() != s0.model_path():
+            raise ScenarioError("model", s.model, f"the same model in every member of a batch ({s0.model})")
+        for name in SHARED_FIELDS:
+            if getattr(s, name) != getattr(s0, name):
+                raise ScenarioError(name, getattr(s, name), f"the same value in every member of a batch "
+                                    f"({getattr(s0, name)!r} in {s0.name})")
+
+
+def simulate_batch(scenarios: Sequence[Scenario], *, nthread: int = 0,
+                   progress: Callable[[int, int], None] | None = None,
+                   model: mujoco.MjModel | None = None) -> list[Simulation]:
+    """Run the tremor closed loop for every scenario at once (member i = scenarios[i]); return one
+    `loop.Simulation` per member, as `loop.simulate` would for that scenario alone."""
+    from orthosim.control import make_controller
+    from orthosim.control.suppression import CancelGains, StiffnessProfile, Suppressor
+    from orthosim.sims.reference import OnlineReferenceTable
+
+    scenarios = list(scenarios)
+    check_batchable(scenarios)
+    s0 = scenarios[0]
+    b = len(scenarios)
+    model = model or build_model(s0)
+    nstep = steps_per_tick(model, s0.control_rate_hz)
+    plant = BatchForearmPlant(model, b, nthread)
+    params = PneumaticParams.from_model(model, 0)
+    times = tick_times(s0)
+    dt = s0.control_dt_s
+    geometry = ArmGeometry.from_model(model, plant)
+    members = [make_wearer(s, times, geometry, 1) for s in scenarios]
+    angle = np.stack([m[0] for m in members], axis=1)  # (T, B)
+    velocity = np.stack([m[1] for m in members], axis=1)
+    torque = np.concatenate([m[2] for m in members], axis=1)
+    freq = np.concatenate([m[3] for m in members], axis=1)
+    ctrl = np.ascontiguousarray(np.concatenate([m[4] for m in members], axis=1))  # (T, B, 3)
+    vent = s0.orthosis_mode == "off"
+
+    _, estimation = _wearer_modules()
+    try:
+        estimator = estimation.make_estimator(s0.estimator, dt, b, **dict(s0.estimator_options))
+        suppressor = Suppressor(s0.strategy, params, dt, b,
+                                profile=[s.profile or StiffnessProfile() for s in scenarios],
+                                cancel=[s.cancel or CancelGains() for s in scenarios])
+        controller = make_controller(s0.controller.type, params, dt, b, **s0.controller.options_dict)
+        sensors = MemberSeededSensors(SensorConfig(**dict(s0.sensors)), dt, [s.seed for s in scenarios])
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError("orthosis", message=f"batch set-up: {exc}") from None
+    base_k = np.broadcast_to(np.asarray(suppressor.base_stiffness_n_m, dtype=float), (b,))
+    refs = OnlineReferenceTable(times, b, mean_force_n=0.0, mean_stiffness_n_m=0.0)
+    if vent:
+        gauge = np.zeros((b, 2))
+    else:
+        x0 = geometry.xp_from_wrist(angle[0])
+        gauge = np.stack([desired_mean_pressures(params, 0.0, float(base_k[i]), float(x0[i]))
+                          - params.supply.atm_pressure for i in range(b)])
+        controller.reset(b)
+        suppressor.reset(b)
+    estimator.reset(b)
+    plant.reset(float(times[0]) if len(times) else 0.0, gauge, angle[0].copy(), ctrl[0], model.qpos0.copy())
+    rec, (wrist_meas, est_x, est_f, est_a) = run_tremor_loop(
+        plant, controller, sensors, estimator, suppressor, refs, ctrl, geometry, nstep, vent=vent,
+        progress=progress)
+    unstable = np.asarray(rec.unstable, dtype=bool)
+    out = []
+    for i, s in enumerate(scenarios):
+        sl = slice(i, i + 1)
+        r = Recording(rec.n_ticks, 1)
+        for name, value in vars(rec).items():
+            if isinstance(value, np.ndarray) and value.ndim >= 2:
+                setattr(r, name, value[:, sl].copy())
+        r.time_s = rec.time_s.copy()
+        r.unstable = bool(unstable[i])
+        r.plant_time_error_s = rec.plant_time_error_s
+        rf = OnlineReferenceTable(times, 1, mean_force_n=0.0, mean_stiffness_n_m=float(base_k[i]))
+        for name in ("force_n", "force_rate_n_s", "force_accel_n_s2", "stiffness_n_m", "stiffness_rate_n_m_s",
+                     "stiffness_accel_n_m_s2", "load_position_m"):
+            setattr(rf, name, getattr(refs, name)[:, sl].copy())
+        sim = Simulation(r, rf, params, model, nstep, s, None)
+        sim.wearer = WearerRun(angle[:, i].copy(), velocity[:, i].copy(), torque[:, sl].copy(),
+                               freq[:, sl].copy(), ctrl[:, sl].copy(), geometry, wrist_meas[:, sl].copy(),
+                               est_x[:, sl].copy(), est_f[:, sl].copy(), est_a[:, sl].copy())
+        out.append(sim)
+    return out
+
+
+def baseline_scenario(scenario: Scenario) -> Scenario:
+    """The orthosis-off twin `orthosim run` uses as the automatic baseline."""
+    return dataclasses.replace(scenario, orthosis_mode="off", baseline="none", checks=())
+
+
+def _baseline_key(s: Scenario):
+    """What the off run depends on (not the profile or the gains: the strategy does not run)."""
+    return (str(s.model_path()), s.seed, s.tremor, s.voluntary, s.duration_s, s.settle_s, s.control_rate_hz,
+            s.physics, s.sensors, s.plant, s.estimator, s.estimator_options, str(s.source))
+
+
+def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 0, baselines: dict | None = None,
+              progress: Callable[[int, int], None] | None = None):
+    """Traces and metrics of every scenario, as `run_scenario` computes them (`api.run_metrics`),
+    with the automatic orthosis-off baselines run as one batch of their own (each distinct seed and
+    wearer once). `baselines` is a cache {key: Traces} kept between calls (e.g. by `orthosim tune`).
+    Returns [(Traces, metrics)] in the order of `scenarios`."""
+    from orthosim.sims.api import run_metrics, simulation_traces
+
+    scenarios = list(scenarios)
+    baselines = {} if baselines is None else baselines
+    need = {}
+    for s in scenarios:
+        if s.orthosis_mode != "off" and str(s.baseline) == "auto":
+            key = _baseline_key(s)
+            if key not in baselines:
+                need.setdefault(key, baseline_scenario(s))
+    if need:
+        sims = simulate_batch(list(need.values()), nthread=nthread)
+        for key, sim in zip(need, sims):
+            baselines[key] = simulation_traces(sim)
+    sims = simulate_batch(scenarios, nthread=nthread, progress=progress)
+    results = []
+    for s, sim in zip(scenarios, sims):
+        traces = simulation_traces(sim)
+        if s.orthosis_mode == "off":
+            base, source = None, "self"
+        elif str(s.baseline) == "auto":
+            base, source = baselines[_baseline_key(s)], "auto (same scenario and seed, orthosis.mode = off)"
+        elif str(s.baseline) == "none":
+            base, source = None, None
+        else:
+            from orthosim.sims.traces import Traces
+
+            base, source = Traces.read_csv(f"{s.baseline}/traces.csv"), str(s.baseline)
+        metrics = run_metrics(traces, s, stable=not sim.recording.unstable, baseline_traces=base,
+                              baseline_source=source)
+        results.append((traces, metrics))
+    return results
+
+
+__all__ = ["BatchForearmPlant", "MemberSeededSensors", "SHARED_FIELDS", "baseline_scenario", "check_batchable",
+           "run_batch", "simulate_batch"]

@@ -1,0 +1,304 @@
+"""`orthosim montecarlo`: many runs of one scenario, each with its own plant drawn from `[uncertainty]`.
+
+    orthosim montecarlo [SCENARIO] --runs N [--jobs J] [--out DIR] [--first-draw K] [--vary-seed]
+                        [--duration S] [--set KEY=VALUE ...]
+
+Run i (i = 0 … N−1) is the scenario with `uncertainty.seed = K + i` (a new plant, sensor-noise level and
+friction each run; sims/uncertainty.py). The scenario's own `[uncertainty]` ranges are used, or the
+issue's (`uncertainty.ISSUE_RANGES`: α ±15 %, dead volumes ±30 %, discharge coefficient ±20 %, supply
+±10 %, friction ×/÷3, sensor noise ×1–3) when it has none. The scenario seed (tremor realisation,
+sensor-noise sequence) stays fixed unless `--vary-seed` (then seed = scenario seed + i as well). Tremor
+scenarios run their orthosis-off baseline on the same perturbed plant each time.
+
+Writes DIR/runs.csv (one row per run: draw, factors, status, metrics), DIR/summary.json (per metric:
+mean, std, min, p5, p50, p95, max over the runs that finished; failures counted and listed) and prints
+the summary; both files atomically, after the last run (Ctrl-C: the runs finished so far, with
+`"interrupted": true` in summary.json, exit 130). A run fails when it
+raises (e.g. `SimulationDiverged`, naming the time and quantity) or ends unstable. Exit status 0 no
+failure, 1 at least one failure, 2 bad input. Default DIR: runs/montecarlo-<scenario name>.
+
+Python: `run_montecarlo(scenario, runs, jobs=2, out_dir=None)` returns (rows, summary).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import io
+import json
+import math
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+#: Metrics summarised (those a run does not report are left out of its row).
+METRICS = (
+    "tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db", "tremor_reduction_band_db",
+    "tremor_amplitude_deg", "tremor_amplitude_baseline_deg", "resistance_n_rms", "voluntary_error_deg",
+    "estimator_lock_on_s", "force_rms_error_n", "force_rms_error_pct", "stiffness_rms_error_n_per_mm",
+    "clipped_fraction", "air_mean_slpm", "peak_force_n",
+)
+FACTORS = ("alpha_in", "alpha_out", "alpha_volume", "dead_volume_a", "dead_volume_b", "discharge_coeff",
+           "supply_pressure", "friction", "sensor_noise")
+
+
+def draw_scenario(scenario, i: int, first_draw: int = 0, vary_seed: bool = False):
+    """The scenario of run i: its uncertainty ranges (or the issue's) with seed first_draw + i."""
+    from orthosim.sims.uncertainty import ISSUE_RANGES, Uncertainty
+
+    u = scenario.uncertainty if scenario.uncertainty is not None else Uncertainty(**ISSUE_RANGES)
+    u = dataclasses.replace(u, seed=first_draw + i)
+    seed = scenario.seed + i if vary_seed else scenario.seed
+    return dataclasses.replace(scenario, uncertainty=u, seed=seed, checks=scenario.checks)
+
+
+def _run_one(scenario) -> dict[str, Any]:
+    """One perturbed run (in a worker): a flat row."""
+    from orthosim.sims.api import run_scenario
+    from orthosim.sims.uncertainty import sample
+
+    draw = sample(scenario)
+    row: dict[str, Any] = {"draw": scenario.uncertainty.seed, "seed": scenario.seed}
+    row.update({f"{k}_factor": getattr(draw, k) for k in FACTORS})
+    t0 = time.perf_counter()
+    try:
+        r = run_scenario(scenario, rrd=False)
+    except Exception as exc:  # noqa: BLE001 — every failure is counted, with its message
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}", wall_time_s=time.perf_counter() - t0)
+        if not isinstance(exc, RuntimeError):
+            row["error_detail"] = traceback.format_exc(limit=5)
+        return row
+    m = r.metrics
+    stable = bool(m.get("stable", False))
+    row.update(status="ok" if stable else "unstable", error="" if stable else "the run ended unstable",
+               passed=bool(m.get("passed", False)), wall_time_s=time.perf_counter() - t0)
+    for k in METRICS:
+        if isinstance(m.get(k), (int, float)) and not isinstance(m.get(k), bool):
+            row[k] = float(m[k])
+    return row
+
+
+def _worker_init() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and terminates the pool
+
+
+def _percentile(xs, q):
+    import numpy as np
+
+    return float(np.percentile(xs, q))
+
+
+def summarise(rows: list[dict[str, Any]], scenario_name: str, ranges: dict[str, Any]) -> dict[str, Any]:
+    import numpy as np
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    out: dict[str, Any] = {
+        "scenario": scenario_name, "runs": len(rows), "finished": len(ok),
+        "failures": len(rows) - len(ok),
+        "failed_runs": [{"draw": r["draw"], "status": r["status"], "error": r["error"]}
+                        for r in rows if r["status"] != "ok"],
+        "checks_passed": sum(bool(r.get("passed")) for r in ok),
+        "uncertainty_ranges": ranges, "metrics": {},
+    }
+    for k in METRICS:
+        xs = np.array([r[k] for r in ok if k in r and r[k] is not None and math.isfinite(r[k])])
+        if not len(xs):
+            continue
+        out["metrics"][k] = {"n": int(len(xs)), "mean": float(xs.mean()),
+                             "std": float(xs.std(ddof=1)) if len(xs) > 1 else 0.0, "min": float(xs.min()),
+                             "p5": _percentile(xs, 5), "p50": _percentile(xs, 50), "p95": _percentile(xs, 95),
+                             "max": float(xs.max())}
+    worst = [r for r in ok if "tremor_reduction_fundamental_db" in r]
+    if worst:
+        w = min(worst, key=lambda r: r["tremor_reduction_fundamental_db"])
+        out["worst_tremor_reduction_run"] = {k: w[k] for k in w if k != "error_detail"}
+    return out
+
+
+def run_montecarlo(scenario, runs: int, *, jobs: int = 2, out_dir: str | Path | None = None,
+                   first_draw: int = 0, vary_seed: bool = False, progress=None):
+    """Run `runs` perturbed copies of `scenario` (a `Scenario`) on `jobs` processes: (rows, summary)."""
+    from orthosim.sims.uncertainty import ISSUE_RANGES
+
+    scenarios = [draw_scenario(scenario, i, first_draw, vary_seed) for i in range(runs)]
+    rows: list[dict[str, Any] | None] = [None] * runs
+    t0 = time.perf_counter()
+
+    def finish(done_rows, interrupted=False):
+        ranges = dataclasses.asdict(scenarios[0].uncertainty) if scenarios else dict(ISSUE_RANGES)
+        ranges.pop("seed", None)
+        summary = summarise(done_rows, scenario.name, ranges)
+        summary.update(first_draw=first_draw, vary_seed=vary_seed, jobs=jobs, duration_s=scenario.duration_s,
+                       wall_time_s=time.perf_counter() - t0, requested_runs=runs, interrupted=interrupted)
+        if out_dir is not None:
+            write_outputs(Path(out_dir), done_rows, summary)
+        return summary
+
+    def report(i: int) -> None:
+        if progress is None:
+            return
+        r = rows[i]
+        done = sum(x is not None for x in rows)
+        red = r.get("tremor_reduction_fundamental_db")
+        what = r["error"] if r["status"] != "ok" else (
+            f"{red:.2f} dB (2nd harmonic {r.get('tremor_reduction_harmonic2_db', float('nan')):.2f} dB)"
+            if red is not None else f"force error {r.get('force_rms_error_n', float('nan')):.3g} N")
+        print(f"[{done}/{runs}] draw {r['draw']}: {r['status']} {what} ({r['wall_time_s']:.1f} s)",
+              file=progress, flush=True)
+
+    jobs = max(1, min(int(jobs), runs))
+    if jobs == 1:
+        for i, s in enumerate(scenarios):
+            rows[i] = _run_one(s)
+            report(i)
+    else:
+        import multiprocessing
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        ctx = multiprocessing.get_context("spawn")  # as `orthosim check`: no fork of a MuJoCo process
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init)
+        try:
+            futures = {pool.submit(_run_one, s): i for i, s in enumerate(scenarios)}
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in sorted(done, key=lambda f: futures[f]):
+                    i = futures[f]
+                    try:
+                        rows[i] = f.result()
+                    except Exception as exc:  # noqa: BLE001 — a worker died
+                        rows[i] = {"draw": scenarios[i].uncertainty.seed, "seed": scenarios[i].seed,
+                                   "status": "crash", "error": f"{type(exc).__name__}: {exc}",
+                                   "wall_time_s": 0.0}
+                    report(i)
+        except BaseException as exc:
+            for p in list((getattr(pool, "_processes", None) or {}).values()):
+                p.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            if isinstance(exc, KeyboardInterrupt) and out_dir is not None and any(r is not None for r in rows):
+                finish([r for r in rows if r is not None], interrupted=True)
+                raise Interrupted(sum(r is not None for r in rows), runs) from None
+            raise
+        pool.shutdown(wait=True)
+    return rows, finish(rows)
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during a Monte Carlo run: the runs that had finished were written (summary `interrupted`)."""
+
+    def __init__(self, done: int, runs: int):
+        self.done, self.runs = done, runs
+        super().__init__(f"interrupted after {done} of {runs} runs")
+
+
+def write_outputs(out: Path, rows, summary) -> None:
+    """runs.csv and summary.json, each atomically (temporary name, then rename)."""
+    from orthosim.sims.traces import atomic_write
+
+    names: list[str] = []
+    for r in rows:
+        names += [k for k in r if k not in names and k != "error_detail"]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=names, extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in names})
+    text = buf.getvalue()
+    atomic_write(out / "runs.csv", lambda f: f.write(text))
+    js = json.dumps(summary, indent=2, allow_nan=False, default=str) + "\n"
+    atomic_write(out / "summary.json", lambda f: f.write(js))
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    lines = [f"{summary['scenario']}: {summary['runs']} perturbed runs, {summary['failures']} failed, "
+             f"{summary['checks_passed']} passed their [checks] ({summary['wall_time_s']:.0f} s wall, "
+             f"{summary['jobs']} jobs)"]
+    lines.append(f"  {'metric':36s} {'mean':>9s} {'std':>8s} {'min':>9s} {'p5':>9s} {'p50':>9s} {'p95':>9s} {'max':>9s}")
+    for k, s in summary["metrics"].items():
+        lines.append(f"  {k:36s} " + " ".join(f"{s[q]:9.4g}" if q != "std" else f"{s[q]:8.3g}"
+                                             for q in ("mean", "std", "min", "p5", "p50", "p95", "max")))
+    for f in summary["failed_runs"][:10]:
+        lines.append(f"  FAILED draw {f['draw']}: {f['status']}: {f['error']}")
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------------
+# CLI
+
+
+def add_montecarlo_subcommand(subparsers) -> None:
+    """Register `montecarlo` on the `orthosim` parser's subparsers (dispatch: `cmd_montecarlo`)."""
+    from orthosim.sims.commands import _duration
+
+    p = subparsers.add_parser(
+        "montecarlo", help="run a scenario many times with perturbed plant parameters; spread of the metrics",
+        description="Monte Carlo over plant uncertainty (docs/robustness.md): run i uses "
+                    "uncertainty.seed = FIRST + i; writes DIR/runs.csv and DIR/summary.json.")
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                   help="built-in scenario name or .toml path (default: the default built-in)")
+    p.add_argument("--runs", type=_positive_int, default=200, metavar="N", help="number of runs (default 200)")
+    p.add_argument("--jobs", type=_positive_int, default=2, metavar="J", help="worker processes (default 2)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default: runs/montecarlo-<scenario name>)")
+    p.add_argument("--first-draw", type=int, default=0, metavar="K", help="uncertainty seed of run 0")
+    p.add_argument("--vary-seed", action="store_true",
+                   help="also vary the scenario seed (tremor realisation, noise sequence) per run")
+    p.add_argument("--duration", metavar="S", type=_duration, help="override duration_s (seconds)")
+    p.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="extend", nargs="+", default=[],
+                   help="override a scenario key, e.g. --set uncertainty.friction=2")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer")
+    return v
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    from orthosim.sims.loop import RunError
+    from orthosim.sims.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario, args.overrides)
+        if args.duration is not None:
+            scenario = scenario.with_duration(args.duration)
+        out = args.out if args.out is not None else Path("runs") / f"montecarlo-{scenario.name}"
+        _, summary = run_montecarlo(scenario, args.runs, jobs=args.jobs, out_dir=out,
+                                    first_draw=args.first_draw, vary_seed=args.vary_seed, progress=sys.stderr)
+    except ScenarioError as exc:
+        print(f"orthosim montecarlo: error: {exc}", file=sys.stderr)
+        return 2
+    except RunError as exc:
+        print(f"orthosim montecarlo: error: {exc}", file=sys.stderr)
+        return 1
+    except Interrupted as exc:
+        print(f"orthosim montecarlo: {exc}; wrote the finished runs to {out} (summary.json: "
+              f"\"interrupted\": true)", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("orthosim montecarlo: interrupted; no output files written", file=sys.stderr)
+        return 130
+    print(format_summary(summary))
+    print(f"  wrote {out / 'runs.csv'}, {out / 'summary.json'}")
+    return 0 if summary["failures"] == 0 else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m orthosim.sims.montecarlo …` until the lead wires `orthosim montecarlo` into cli.py."""
+    parser = argparse.ArgumentParser(prog="orthosim")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_montecarlo_subcommand(sub)
+    return cmd_montecarlo(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

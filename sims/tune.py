@@ -1,0 +1,613 @@
+"""`orthosim tune`: search the suppression profile (and the active gain) for the best weighted objective
+over several scenarios, on the batched closed loop (docs/tuning.md).
+
+    orthosim tune tremor-severe tremor-voluntary --budget 160 --out runs/tune --seed 0
+    orthosim tune ... --executor dask --scheduler tcp://HOST:8786
+
+Optimiser: scipy's differential evolution, vectorised (`vectorized=True, updating="deferred"`): each
+generation is one call with the whole population, evaluated as one `mujoco.batch.Batch` of
+population × scenarios × tuning seeds simulations (or split into chunks over a
+`concurrent.futures.Executor`: in-process by default, Dask distributed with `--executor dask`).
+
+Objective (minimised) = mean over scenarios and tuning seeds of Σ weight × metric, the metrics being
+those of `orthosim run` (`api.run_metrics` via `batch.run_batch`), plus a penalty for unstable runs.
+
+Outputs in DIR: tuning.csv (every candidate, every metric), best.toml (a complete scenario file: the
+first scenario with the best parameters; best-<scenario>.toml for each), tradeoff.rrd (Rerun: tremor
+reduction vs resistance vs air, Pareto front marked), tuning.json (the summary, held-out table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import csv
+import json
+import math
+import sys
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEFAULT_TUNING = Path(__file__).resolve().parent / "tuning" / "default.toml"
+# metrics a weight may name (numeric entries of metrics.json for tremor scenarios)
+WEIGHTABLE = ("tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db", "tremor_reduction_band_db",
+              "tremor_amplitude_deg", "resistance_n_rms", "voluntary_error_deg", "voluntary_error_change_pct",
+              "air_mean_slpm", "air_total_g", "peak_force_n", "clipped_fraction")
+# written to tuning.csv per scenario
+REPORTED = ("tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db", "resistance_n_rms",
+            "voluntary_error_deg", "air_mean_slpm", "peak_force_n", "clipped_fraction", "stable")
+TRADE = ("tremor_reduction_fundamental_db", "resistance_n_rms", "air_mean_slpm")
+
+
+class TuningError(ValueError):
+    """A bad tuning file or argument; the message names the key."""
+
+
+# ----------------------------------------------------------------------------------------------------
+# Tuning file
+
+
+@dataclass
+class Tuning:
+    weights: dict[str, float]
+    bounds: dict[str, tuple[float, float]]
+    tune_seeds: list[int]
+    held_out_seeds: list[int]
+    population: int = 16
+    mutation: tuple[float, float] = (0.5, 1.0)
+    recombination: float = 0.7
+    unstable_penalty: float = 100.0
+    run_overrides: list[str] = field(default_factory=list)
+    source: str = str(DEFAULT_TUNING)
+
+
+def _number(key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise TuningError(f"{key} = {value!r}: expected a finite number")
+    return float(value)
+
+
+def _seeds(key: str, value: Any) -> list[int]:
+    if not isinstance(value, list) or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0
+                                              for v in value):
+        raise TuningError(f"{key} = {value!r}: expected a list of integers >= 0")
+    return list(value)
+
+
+def load_tuning(path: str | Path | None = None) -> Tuning:
+    """The default tuning file, with the tables/keys of `path` (if given) replacing its own."""
+    data = tomllib.loads(DEFAULT_TUNING.read_text())
+    source = str(DEFAULT_TUNING)
+    if path is not None:
+        path = Path(path)
+        try:
+            user = tomllib.loads(path.read_text())
+        except OSError as exc:
+            raise TuningError(f"tuning file {path}: cannot read ({exc.strerror})") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise TuningError(f"tuning file {path}: malformed TOML: {exc}") from None
+        source = str(path)
+        for key, value in user.items():
+            if key not in data:
+                raise TuningError(f"'{key}': unknown table (expected one of {', '.join(data)})")
+            if not isinstance(value, dict):
+                raise TuningError(f"'{key}': expected a table")
+            if key in ("weights", "bounds"):
+                data[key] = value
+            else:
+                for sub in value:
+                    if sub not in data[key]:
+                        raise TuningError(f"'{key}.{sub}': unknown key (expected one of "
+                                          f"{', '.join(data[key])})")
+                data[key].update(value)
+    weights = {}
+    for k, v in data["weights"].items():
+        if k not in WEIGHTABLE:
+            raise TuningError(f"'weights.{k}': not a metric that can be weighted (expected one of "
+                              f"{', '.join(WEIGHTABLE)})")
+        weights[k] = _number(f"weights.{k}", v)
+    if not weights:
+        raise TuningError("'weights': expected at least one weight")
+    bounds = {}
+    for k, v in data["bounds"].items():
+        if not (k.startswith("orthosis.profile.") or k.startswith("orthosis.cancel.")):
+            raise TuningError(f"'bounds.{k}': expected a key of orthosis.profile or orthosis.cancel")
+        if not isinstance(v, list) or len(v) != 2:
+            raise TuningError(f"'bounds.{k}' = {v!r}: expected [low, high]")
+        lo, hi = _number(f"bounds.{k}", v[0]), _number(f"bounds.{k}", v[1])
+        if not lo < hi:
+            raise TuningError(f"'bounds.{k}' = {v!r}: expected low < high")
+        bounds[k] = (lo, hi)
+    if not bounds:
+        raise TuningError("'bounds': expected at least one parameter")
+    opt = data["optimizer"]
+    if opt.get("method") != "differential_evolution":
+        raise TuningError(f"'optimizer.method' = {opt.get('method')!r}: expected \"differential_evolution\"")
+    pop = opt["population"]
+    if isinstance(pop, bool) or not isinstance(pop, int) or pop < 5:
+        raise TuningError(f"'optimizer.population' = {pop!r}: expected an integer >= 5 (scipy needs more than 4)")
+    mut = opt["mutation"]
+    if not (isinstance(mut, list) and len(mut) == 2 and 0 <= _number("optimizer.mutation", mut[0])
+            <= _number("optimizer.mutation", mut[1]) < 2):
+        raise TuningError(f"'optimizer.mutation' = {mut!r}: expected [low, high] with 0 <= low <= high < 2")
+    rec = _number("optimizer.recombination", opt["recombination"])
+    if not 0 <= rec <= 1:
+        raise TuningError(f"'optimizer.recombination' = {rec!r}: expected a number in [0, 1]")
+    run = data["run"].get("overrides", [])
+    if not isinstance(run, list) or not all(isinstance(o, str) and "=" in o for o in run):
+        raise TuningError(f"'run.overrides' = {run!r}: expected a list of \"key=value\" strings")
+    return Tuning(weights, bounds, _seeds("seeds.tune", data["seeds"]["tune"]),
+                  _seeds("seeds.held_out", data["seeds"]["held_out"]), pop, (float(mut[0]), float(mut[1])),
+                  rec, _number("penalty.unstable", data["penalty"]["unstable"]), list(run), source)
+
+
+# ----------------------------------------------------------------------------------------------------
+# Evaluation (runs on the executor: plain data in and out)
+
+_BASELINES: dict = {}  # per process: orthosis-off traces by what they depend on (batch._baseline_key)
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))
+
+
+def member_overrides(keys, x, seed: int | None, run_overrides) -> list[str]:
+    out = list(run_overrides) + [f"{k}={_fmt(v)}" for k, v in zip(keys, x)]
+    if seed is not None:
+        out.append(f"seed={seed}")
+    return out
+
+
+def evaluate_members(members: list[tuple[str, list[str]]], nthread: int = 0) -> list[dict[str, Any]]:
+    """Run [(scenario name or path, overrides)] as one batch; return each member's numeric metrics.
+    A top-level function of plain data, so that any executor (Dask included) can run it."""
+    from orthosim.sims.batch import run_batch
+    from orthosim.sims.scenario import load_scenario
+
+    scenarios = [load_scenario(name, ov) for name, ov in members]
+    results = run_batch(scenarios, nthread=nthread, baselines=_BASELINES)
+    out = []
+    for _, m in results:
+        out.append({k: (None if m.get(k) is None else float(m[k])) for k in WEIGHTABLE + ("stable",)
+                    if k in m})
+    return out
+
+
+class InlineExecutor(concurrent.futures.Executor):
+    """The local executor: runs each task at submit, in this process (the batch's threads use the CPUs)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        fut: concurrent.futures.Future = concurrent.futures.Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller through the future
+            fut.set_exception(exc)
+        return fut
+
+
+def objective(metrics: list[dict[str, Any]], weights: dict[str, float], penalty: float) -> float:
+    """Mean over the runs of Σ weight × metric (+ `penalty` for a run unstable or with a missing or
+    non-finite weighted metric)."""
+    total = 0.0
+    for m in metrics:
+        bad = not m.get("stable", True)
+        value = 0.0
+        for k, w in weights.items():
+            v = m.get(k)
+            if v is None or not math.isfinite(v):
+                bad = True
+                continue
+            value += w * v
+        total += value + (penalty if bad else 0.0)
+    return total / len(metrics)
+
+
+class Evaluator:
+    """Candidates (S, D) → objectives (S,), every run recorded. Members of one call form one batch per
+    chunk; `chunks` splits a call over the executor's workers."""
+
+    def __init__(self, scenarios: list[str], tuning: Tuning, executor=None, chunks: int = 1,
+                 progress=None):
+        self.scenarios, self.tuning = scenarios, tuning
+        self.keys = list(tuning.bounds)
+        self.executor = executor or InlineExecutor()
+        self.chunks = max(1, chunks)
+        self.rows: list[dict[str, Any]] = []
+        self.progress = progress
+        self.generation = 0
+
+    def runs(self, X: np.ndarray, seeds: list[int] | None) -> list[list[dict]]:
+        """Per candidate, the metrics of every (scenario, seed) run."""
+        seeds = seeds or [None]
+        members, owner = [], []
+        for i, x in enumerate(X):
+            for name in self.scenarios:
+                for seed in seeds:
+                    members.append((name, member_overrides(self.keys, x, seed, self.tuning.run_overrides)))
+                    owner.append(i)
+        n = len(members)
+        size = -(-n // self.chunks)
+        futures = [self.executor.submit(evaluate_members, members[j:j + size]) for j in range(0, n, size)]
+        flat = [m for f in futures for m in f.result()]
+        out: list[list[dict]] = [[] for _ in range(len(X))]
+        for i, m in zip(owner, flat):
+            out[i].append(m)
+        return out
+
+    def __call__(self, XT: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(XT, dtype=float).T)  # scipy passes (D, S)
+        per = self.runs(X, self.tuning.tune_seeds)
+        t = self.tuning
+        values = np.array([objective(p, t.weights, t.unstable_penalty) for p in per])
+        for x, p, v in zip(X, per, values):
+            self.rows.append(self._row(len(self.rows), self.generation, x, p, v))
+        self.generation += 1
+        if self.progress is not None:
+            self.progress(self)
+        return values
+
+    def _row(self, index, generation, x, per, value) -> dict[str, Any]:
+        row: dict[str, Any] = {"candidate": index, "generation": generation}
+        row.update({k: float(v) for k, v in zip(self.keys, x)})
+        row["objective"] = float(value)
+        nseed = max(1, len(self.tuning.tune_seeds))
+        for key in REPORTED:
+            vals = [m.get(key) for m in per]
+            row[f"mean.{key}"] = _mean(vals)
+        for j, name in enumerate(self.scenarios):
+            chunk = per[j * nseed:(j + 1) * nseed]
+            for key in REPORTED:
+                row[f"{Path(name).stem}.{key}"] = _mean([m.get(key) for m in chunk])
+        return row
+
+    @property
+    def best(self) -> dict[str, Any]:
+        return min(self.rows, key=lambda r: r["objective"])
+
+
+def _mean(vals):
+    vals = [float(v) for v in vals if v is not None]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+# ----------------------------------------------------------------------------------------------------
+# Outputs
+
+
+def pareto_mask(points: np.ndarray) -> np.ndarray:
+    """Rows not dominated by another (every column minimised)."""
+    n = len(points)
+    keep = np.ones(n, bool)
+    for i in range(n):
+        if not np.all(np.isfinite(points[i])):
+            keep[i] = False
+            continue
+        dominated = np.all(points <= points[i], axis=1) & np.any(points < points[i], axis=1)
+        keep[i] = not dominated.any()
+    return keep
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    names = list(rows[0])
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=names)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v) if not isinstance(v, float) or math.isfinite(v) else ("nan" if v != v else
+                                                                              ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(i) for i in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def dump_toml(data: dict[str, Any], header: str = "") -> str:
+    """A TOML document of nested tables of numbers, strings, booleans and lists."""
+    lines = [header.rstrip()] if header else []
+
+    def table(d: dict, prefix: tuple[str, ...]) -> None:
+        scalars = {k: v for k, v in d.items() if not isinstance(v, dict)}
+        subs = {k: v for k, v in d.items() if isinstance(v, dict)}
+        if prefix and (scalars or not subs):
+            lines.append("")
+            lines.append("[" + ".".join(json.dumps(p) if not p.replace("_", "").replace("-", "").isalnum()
+                                        else p for p in prefix) + "]")
+        for k, v in scalars.items():
+            lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in subs.items():
+            table(v, prefix + (k,))
+
+    table(data, ())
+    return "\n".join(lines) + "\n"
+
+
+def scenario_file(name: str, overrides: list[str], title: str) -> str:
+    """The scenario file `name` (built-in or path) with `overrides` applied, as TOML text."""
+    from orthosim.sims.scenario import apply_overrides, read_toml, resolve
+
+    path = resolve(name)
+    data = apply_overrides(read_toml(path), overrides)
+    data["name"] = f"{data.get('name', path.stem)}-tuned"
+    model = data.get("model")
+    if isinstance(model, str) and (model.endswith(".xml") and not Path(model).is_absolute()):
+        data["model"] = str((path.parent / model).resolve())
+    return dump_toml(data, header=f"# {title}\n# from {path}\n")
+
+
+def write_tradeoff(path: Path, rows: list[dict[str, Any]], best_index: int, default_index: int) -> None:
+    """Rerun recording of the trade-off: two 2D views (reduction vs resistance, reduction vs air),
+    candidates coloured by objective, the Pareto front (over all three) in red, best and default marked."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    pts = np.array([[r[f"mean.{k}"] for k in TRADE] for r in rows], dtype=float)
+    obj = np.array([r["objective"] for r in rows], dtype=float)
+    front = pareto_mask(np.column_stack([-pts[:, 0], pts[:, 1], pts[:, 2]]))
+    ok = np.all(np.isfinite(pts), axis=1)
+    o = obj[ok]
+    span = (np.nanmax(o) - np.nanmin(o)) if o.size else 1.0
+    rank = np.clip((obj - (np.nanmin(o) if o.size else 0)) / (span or 1.0), 0, 1)
+    colors = np.column_stack([80 + 100 * rank, 120 + 100 * (1 - rank), 255 - 100 * rank]).astype(np.uint8)
+    views = {"reduction_vs_resistance": (1, "resistance N RMS"), "reduction_vs_air": (2, "air SLPM")}
+    blueprint = rrb.Blueprint(rrb.Horizontal(*[
+        rrb.Spatial2DView(origin=f"/{v}", name=f"tremor reduction dB (−y) vs {label}")
+        for v, (_, label) in views.items()]))
+    rec = rr.RecordingStream("orthosim_tune")
+    rec.save(str(path), default_blueprint=blueprint)
+    for view, (col, label) in views.items():
+        # screen y grows downwards: plot −dB so that more reduction is higher
+        xy = np.column_stack([pts[:, col], -pts[:, 0]])
+        scale = np.array([1.0 if col == 1 else 0.1, 1.0 / 20.0])  # comparable axes: ~1 N, ~10 SLPM, ~20 dB
+        xy_s = (xy * scale)[ok]
+        rec.log(f"{view}/candidates", rr.Points2D(xy_s, colors=colors[ok], radii=0.004,
+                                                  labels=[f"#{r['candidate']} J={r['objective']:.2f}"
+                                                          for r, k in zip(rows, ok) if k]))
+        f = front & ok
+        order = np.argsort(xy[f, 0])
+        rec.log(f"{view}/pareto", rr.Points2D((xy * scale)[f], colors=[255, 40, 40], radii=0.008))
+        rec.log(f"{view}/pareto_line", rr.LineStrips2D([(xy * scale)[f][order]], colors=[255, 40, 40]))
+        for idx, name, color in ((best_index, "best", [255, 215, 0]), (default_index, "default", [255, 255, 255])):
+            if ok[idx]:
+                rec.log(f"{view}/{name}", rr.Points2D((xy * scale)[idx:idx + 1], colors=[color], radii=0.012,
+                                                      labels=[f"{name}: {pts[idx, 0]:.1f} dB, {pts[idx, 1]:.2f} N, "
+                                                              f"{pts[idx, 2]:.2f} SLPM"]))
+        rec.log(f"{view}/axes", rr.TextDocument(
+            f"x: {label} (scaled ×{scale[0]:g}), y: −tremor reduction dB (×{scale[1]:g}); red: Pareto front "
+            "over (reduction, resistance, air); gold: best objective; white: default profile"), static=True)
+    rec.flush()
+    rec.disconnect()
+
+
+# ----------------------------------------------------------------------------------------------------
+# The command
+
+
+def default_point(scenario: str, keys: list[str], run_overrides) -> np.ndarray:
+    """The scenario's own values of the searched keys."""
+    from orthosim.sims.scenario import load_scenario
+
+    s = load_scenario(scenario, run_overrides)
+    out = []
+    for k in keys:
+        section, name = k.split(".")[1:3]
+        obj = s.profile if section == "profile" else s.cancel
+        v = getattr(obj, name)
+        out.append(float("nan") if v is None else float(v))
+    return np.array(out)
+
+
+def validate_bounds(scenarios: list[str], tuning: Tuning) -> None:
+    """Every scenario loads with the run overrides and each bound's low and high (ScenarioError names the key)."""
+    from orthosim.sims.scenario import load_scenario
+
+    keys = list(tuning.bounds)
+    for name in scenarios:
+        for corner in (0, 1):
+            load_scenario(name, member_overrides(keys, [tuning.bounds[k][corner] for k in keys], None,
+                                                 tuning.run_overrides))
+
+
+def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: int = 0, executor=None,
+         chunks: int = 1, log=print, bar=None) -> dict[str, Any]:
+    """Run the search and the held-out evaluation; write the outputs; return the summary."""
+    from scipy.optimize import differential_evolution
+    from scipy.stats import qmc
+
+    from orthosim.sims.batch import check_batchable
+    from orthosim.sims.scenario import load_scenario
+
+    validate_bounds(scenarios, tuning)
+    check_batchable([load_scenario(n, tuning.run_overrides) for n in scenarios])
+    keys = list(tuning.bounds)
+    lo = np.array([tuning.bounds[k][0] for k in keys])
+    hi = np.array([tuning.bounds[k][1] for k in keys])
+    x_default = default_point(scenarios[0], keys, tuning.run_overrides)
+    if budget < tuning.population:
+        raise TuningError(f"--budget {budget}: expected at least optimizer.population = {tuning.population} "
+                          "candidates (one generation)")
+    pop = tuning.population
+    generations = max(0, budget // pop - 1)
+    init = qmc.LatinHypercube(d=len(keys), seed=seed).random(pop) * (hi - lo) + lo
+    if np.all(np.isfinite(x_default)) and np.all((x_default >= lo) & (x_default <= hi)):
+        init[0] = x_default
+        default_in = True
+    else:
+        default_in = False
+        log(f"note: the default profile {dict(zip(keys, x_default))} lies outside the bounds; it is evaluated "
+            "on the held-out seeds only")
+    ev = Evaluator(scenarios, tuning, executor, chunks, progress=bar)
+    t0 = time.perf_counter()
+    differential_evolution(ev, list(zip(lo, hi)), init=init, maxiter=generations, popsize=1, tol=0, atol=0,
+                           mutation=tuning.mutation, recombination=tuning.recombination, seed=seed,
+                           polish=False, vectorized=True, updating="deferred")
+    search_s = time.perf_counter() - t0
+    best = ev.best
+    x_best = np.array([best[k] for k in keys])
+
+    # held-out: tuned vs default on seeds not tuned on, all in one call
+    t1 = time.perf_counter()
+    held = tuning.held_out_seeds
+    held_rows = {}
+    if held:
+        per = ev.runs(np.stack([x_best, x_default]) if default_in or np.all(np.isfinite(x_default))
+                      else x_best[None], held)
+        for label, p in zip(("tuned", "default"), per):
+            entry = {"objective": objective(p, tuning.weights, tuning.unstable_penalty)}
+            for j, name in enumerate(scenarios):
+                chunk = p[j * len(held):(j + 1) * len(held)]
+                entry[Path(name).stem] = {k: _mean([m.get(k) for m in chunk]) for k in REPORTED}
+            held_rows[label] = entry
+    held_s = time.perf_counter() - t1
+
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / "tuning.csv", ev.rows)
+    tuned_overrides = tuning.run_overrides + [f"{k}={_fmt(v)}" for k, v in zip(keys, x_best)]
+    for i, name in enumerate(scenarios):
+        text = scenario_file(name, tuned_overrides,
+                             f"orthosim tune: best of {len(ev.rows)} candidates on {', '.join(scenarios)} "
+                             f"(objective {best['objective']:.4g}, candidate #{best['candidate']})")
+        (out / f"best-{Path(name).stem}.toml").write_text(text)
+        if i == 0:
+            (out / "best.toml").write_text(text)
+    default_index = 0 if default_in else best["candidate"]
+    write_tradeoff(out / "tradeoff.rrd", ev.rows, best["candidate"], default_index)
+    summary = {
+        "scenarios": scenarios, "budget": budget, "candidates": len(ev.rows), "generations": ev.generation,
+        "population": pop, "seed": seed, "tuning_file": tuning.source, "weights": tuning.weights,
+        "bounds": {k: list(v) for k, v in tuning.bounds.items()}, "tune_seeds": tuning.tune_seeds,
+        "held_out_seeds": held, "best": best, "default": dict(zip(keys, map(float, x_default))),
+        "default_candidate": ev.rows[0] if default_in else None, "held_out": held_rows,
+        "search_wall_s": search_s, "held_out_wall_s": held_s,
+    }
+    (out / "tuning.json").write_text(json.dumps(summary, indent=2, default=float))
+    return summary
+
+
+def report(summary: dict[str, Any]) -> str:
+    """The tuned-vs-default table on the held-out seeds, markdown."""
+    lines = []
+    best = summary["best"]
+    lines.append(f"best candidate #{best['candidate']} (objective {best['objective']:.3f} on the tuning seeds):")
+    for k in summary["bounds"]:
+        lines.append(f"  {k} = {best[k]:.4g}   (default {summary['default'][k]:.4g})")
+    held = summary["held_out"]
+    if not held:
+        return "\n".join(lines)
+    lines.append("")
+    lines.append(f"held-out seeds {summary['held_out_seeds']} (means):")
+    lines.append("| scenario | metric | default | tuned |")
+    lines.append("|---|---|---|---|")
+    d, t = held["default"], held.get("tuned")
+    lines.append(f"| all | objective | {d['objective']:.3f} | {t['objective']:.3f} |")
+    for name in summary["scenarios"]:
+        stem = Path(name).stem
+        for k in ("tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db", "resistance_n_rms",
+                  "air_mean_slpm", "voluntary_error_deg"):
+            lines.append(f"| {stem} | {k} | {d[stem][k]:.3f} | {t[stem][k]:.3f} |")
+    return "\n".join(lines)
+
+
+class TuneBar:
+    """Progress on stderr: candidates evaluated of the budget and the best objective so far (a redrawn
+    line on a terminal, one line per generation otherwise)."""
+
+    def __init__(self, budget: int, stream=None):
+        self.stream = stream or sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.budget, self.start = budget, time.perf_counter()
+
+    def __call__(self, ev: Evaluator) -> None:
+        n = len(ev.rows)
+        frac = min(1.0, n / self.budget)
+        filled = int(round(frac * 30))
+        best = ev.best
+        text = (f"tune [{'#' * filled}{'.' * (30 - filled)}] {n}/{self.budget} candidates, "
+                f"best J = {best['objective']:.3f} (#{best['candidate']}), {time.perf_counter() - self.start:.0f} s")
+        self.stream.write(("\r" + text) if self.tty else text + "\n")
+        if self.tty and n >= self.budget:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def make_executor(kind: str, scheduler: str | None):
+    """(executor, chunks, closer) for `--executor`: local (in-process, one batch per generation) or
+    dask (a `distributed.Client`'s concurrent.futures executor, one chunk per worker thread)."""
+    if kind == "local":
+        return InlineExecutor(), 1, lambda: None
+    try:
+        from distributed import Client
+    except ImportError:
+        raise TuningError("--executor dask needs Dask distributed: pip install 'orthosim[dask]'") from None
+    if not scheduler:
+        raise TuningError("--executor dask: expected --scheduler ADDRESS (e.g. tcp://host:8786)")
+    client = Client(scheduler)
+    nthreads = sum(client.nthreads().values()) or 1
+    return client.get_executor(pure=False), nthreads, client.close
+
+
+def add_tune_subcommand(subparsers) -> argparse.ArgumentParser:
+    """Register `tune` on the `orthosim` parser's subparsers."""
+    p = subparsers.add_parser(
+        "tune", help="search the suppression profile for the best weighted objective over scenarios",
+        description="Search the stiffness profile and the cancellation gain (bounds and objective weights "
+                    "in a tuning TOML file, docs/tuning.md) with differential evolution on batched closed "
+                    "loops; re-evaluate tuned vs default on held-out seeds. Writes DIR/tuning.csv, "
+                    "DIR/best.toml, DIR/tradeoff.rrd, DIR/tuning.json. Exit status: 0 done, 1 a run failed, "
+                    "2 bad input.")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="built-in names or scenario .toml paths")
+    p.add_argument("--budget", type=int, default=160, metavar="N",
+                   help="candidates to evaluate, each on every scenario and tuning seed (default 160)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default runs/tune)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="the optimiser's seed (default 0)")
+    p.add_argument("--tuning", type=Path, default=None, metavar="FILE",
+                   help="tuning TOML file (default: sims/tuning/default.toml)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="where candidates are evaluated (default local: batches on this machine's CPUs)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address (--executor dask)")
+    return p
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from orthosim.sims.loop import RunError
+    from orthosim.sims.scenario import ScenarioError
+
+    def error(msg: str, code: int) -> int:
+        print(f"orthosim tune: error: {msg}", file=sys.stderr)
+        return code
+
+    closer = lambda: None  # noqa: E731
+    try:
+        if args.budget < 4:
+            raise TuningError(f"--budget {args.budget}: expected at least 4 candidates")
+        tuning = load_tuning(args.tuning)
+        executor, chunks, closer = make_executor(args.executor, args.scheduler)
+        out = args.out or Path("runs") / "tune"
+        summary = tune(list(args.scenarios), tuning, budget=args.budget, out=out, seed=args.seed,
+                       executor=executor, chunks=chunks, bar=TuneBar(args.budget))
+    except (TuningError, ScenarioError) as exc:
+        return error(str(exc), 2)
+    except (RunError, RuntimeError, OSError) as exc:
+        return error(str(exc), 1)
+    finally:
+        closer()
+    print(report(summary))
+    print(f"\nsearch {summary['search_wall_s']:.0f} s, held-out {summary['held_out_wall_s']:.0f} s; wrote "
+          f"{out}/tuning.csv, best.toml, tradeoff.rrd, tuning.json")
+    return 0
+
+
+__all__ = ["Evaluator", "InlineExecutor", "Tuning", "TuningError", "add_tune_subcommand", "cmd_tune",
+           "evaluate_members", "load_tuning", "objective", "pareto_mask", "report", "tune"]

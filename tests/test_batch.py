@@ -1,0 +1,64 @@
+"""The batched closed loop (sims/batch.py) reproduces single runs: same traces to 1e-12 (in fact bit for
+bit), member by member, with per-member seeds, profiles, gains and scenario variants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orthosim.sims.api import run_scenario, simulation_traces
+from orthosim.sims.batch import simulate_batch, run_batch, check_batchable
+from orthosim.sims.loop import simulate
+from orthosim.sims.scenario import ScenarioError, load_scenario
+
+SHORT = ["duration_s=0.8", "metrics.lock_on_s=0.2", "metrics.transient_s=0.2"]
+
+
+def _assert_same(a, b, tol=1e-12):
+    assert a.names == b.names
+    for name in a.names:
+        x, y = np.asarray(a[name]), np.asarray(b[name])
+        assert np.array_equal(np.isnan(x), np.isnan(y)), name
+        ok = ~np.isnan(x)
+        err = np.max(np.abs(x[ok] - y[ok]) / np.maximum(1.0, np.abs(x[ok]))) if ok.any() else 0.0
+        assert err <= tol, f"{name}: {err:g}"
+
+
+def test_copies_of_one_scenario_equal_single_runs():
+    s = load_scenario("tremor-severe", SHORT)
+    single = simulation_traces(simulate(s))
+    sims = simulate_batch([s] * 4)
+    assert len(sims) == 4
+    for sim in sims:
+        _assert_same(single, simulation_traces(sim))
+
+
+def test_members_with_their_own_seed_profile_and_scenario():
+    members = [
+        load_scenario("tremor-severe", SHORT),
+        load_scenario("tremor-severe", SHORT + ["seed=7", "orthosis.cancel.damping_n_s_per_m=300"]),
+        load_scenario("tremor-voluntary", SHORT + ["orthosis.profile.damping_n_s_per_m=800",
+                                                   "orthosis.profile.lowpass_hz=1.2",
+                                                   "orthosis.profile.voluntary_speed_deg_s=45"]),
+        load_scenario("tremor-mild", SHORT + ["seed=3"]),
+    ]
+    sims = simulate_batch(members)
+    for s, sim in zip(members, sims):
+        _assert_same(simulation_traces(simulate(s)), simulation_traces(sim))
+
+
+def test_off_batch_and_metrics_match_run_scenario():
+    """run_batch (baselines as a batch of their own) gives orthosim run's metrics."""
+    s = load_scenario("tremor-severe", ["duration_s=1.0", "metrics.lock_on_s=0.4"])
+    (traces, metrics), = run_batch([s])
+    ref = run_scenario(s, rrd=False)
+    _assert_same(ref.traces, traces)
+    for key in ("tremor_reduction_fundamental_db", "resistance_n_rms", "air_mean_slpm", "voluntary_error_deg"):
+        assert metrics[key] == pytest.approx(ref.metrics[key], rel=1e-9, abs=1e-12), key
+
+
+def test_batch_refuses_members_that_cannot_share_a_loop():
+    a = load_scenario("tremor-severe", SHORT)
+    b = load_scenario("tremor-severe", SHORT + ["orthosis.estimator=bandpass"])
+    with pytest.raises(ScenarioError, match="estimator"):
+        check_batchable([a, b])

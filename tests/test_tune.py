@@ -1,0 +1,110 @@
+"""orthosim tune (sims/tune.py): the objective uses orthosim run's metrics, best.toml round-trips through
+run_scenario, bad tuning files exit 2 naming the key, and the Dask executor gives the local result."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+import pytest
+
+from orthosim.sims.api import run_scenario
+from orthosim.sims.scenario import load_scenario
+from orthosim.sims import tune as tune_mod
+
+SHORT = ["duration_s=0.9", "metrics.lock_on_s=0.4"]
+
+
+def _tuning_file(tmp_path, extra: str = "") -> str:
+    path = tmp_path / "tuning.toml"
+    path.write_text(f"""
+[run]
+overrides = {SHORT!r}
+[seeds]
+held_out = [101]
+[optimizer]
+population = 5
+[bounds]
+"orthosis.profile.damping_n_s_per_m" = [400.0, 800.0]
+"orthosis.cancel.damping_n_s_per_m" = [200.0, 500.0]
+{extra}
+""".replace("'", '"'))
+    return str(path)
+
+
+def _cli(argv):
+    p = argparse.ArgumentParser()
+    tune_mod.add_tune_subcommand(p.add_subparsers(dest="command"))
+    return tune_mod.cmd_tune(p.parse_args(["tune", *argv]))
+
+
+def test_objective_is_made_of_orthosim_run_metrics():
+    ov = SHORT + ["orthosis.cancel.damping_n_s_per_m=350.0"]
+    got, = tune_mod.evaluate_members([("tremor-voluntary", ov)])
+    ref = run_scenario(load_scenario("tremor-voluntary", ov), rrd=False).metrics
+    for key in tune_mod.WEIGHTABLE:
+        if ref.get(key) is not None:
+            assert got[key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), key
+    w = {"tremor_reduction_fundamental_db": -1.0, "resistance_n_rms": 10.0, "air_mean_slpm": 0.5}
+    expected = sum(wk * ref[k] for k, wk in w.items())
+    assert tune_mod.objective([got], w, 100.0) == pytest.approx(expected, rel=1e-9)
+    assert tune_mod.objective([dict(got, stable=False)], w, 100.0) == pytest.approx(expected + 100.0)
+
+
+def test_tune_writes_outputs_and_best_toml_round_trips(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = _cli(["tremor-severe", "tremor-voluntary", "--budget", "5", "--out", str(out),
+               "--tuning", _tuning_file(tmp_path)])
+    assert rc == 0, capsys.readouterr().err
+    for name in ("tuning.csv", "best.toml", "best-tremor-voluntary.toml", "tradeoff.rrd", "tuning.json"):
+        assert (out / name).is_file(), name
+    rows = list(__import__("csv").DictReader(open(out / "tuning.csv")))
+    assert len(rows) == 5
+    assert float(rows[0]["orthosis.profile.damping_n_s_per_m"]) == 600.0  # the default is candidate 0
+    best = min(rows, key=lambda r: float(r["objective"]))
+    again = run_scenario(out / "best.toml", rrd=False).metrics
+    for key in ("tremor_reduction_fundamental_db", "resistance_n_rms", "air_mean_slpm"):
+        assert again[key] == pytest.approx(float(best[f"tremor-severe.{key}"]), rel=1e-8), key
+    text = capsys.readouterr().out
+    assert "held-out seeds [101]" in text and "| all | objective |" in text
+    mask = tune_mod.pareto_mask(np.array([[0, 1], [1, 0], [1, 1], [np.nan, 0]], dtype=float))
+    assert mask.tolist() == [True, True, False, False]
+
+
+@pytest.mark.parametrize("extra, key", [
+    ('[weights]\nresistance_n = 1.0', "weights.resistance_n"),
+    ('[penalty]\nunstable = "x"', "penalty.unstable"),
+    ('[optimizer]\npopsize = 3', None),
+])
+def test_bad_tuning_file_exits_2_naming_the_key(tmp_path, capsys, extra, key):
+    path = tmp_path / "bad.toml"
+    path.write_text(extra)
+    assert _cli(["tremor-severe", "--budget", "5", "--out", str(tmp_path / "o"), "--tuning", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert (key or "optimizer.popsize") in err
+
+
+def test_bad_bound_key_exits_2(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text('[bounds]\n"orthosis.profile.dampin_n_s_per_m" = [1.0, 2.0]\n')
+    assert _cli(["tremor-severe", "--budget", "16", "--out", str(tmp_path / "o"), "--tuning", str(path)]) == 2
+    assert "dampin_n_s_per_m" in capsys.readouterr().err
+
+
+def test_dask_executor_matches_local(tmp_path):
+    distributed = pytest.importorskip("distributed", reason="Dask distributed is an optional extra "
+                                      "(pip install 'orthosim[dask]'); not installed here")
+    tuning = tune_mod.load_tuning(_tuning_file(tmp_path))
+    X = np.array([[600.0, 500.0], [450.0, 300.0], [700.0, 250.0]])
+    local = tune_mod.Evaluator(["tremor-severe", "tremor-voluntary"], tuning)
+    local_runs = local.runs(X, [1])
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+            distributed.Client(cl) as client:
+        ev = tune_mod.Evaluator(["tremor-severe", "tremor-voluntary"], tuning, client.get_executor(pure=False),
+                                chunks=2)
+        dask_runs = ev.runs(X, [1])
+    for a_list, b_list in zip(local_runs, dask_runs):
+        for a, b in zip(a_list, b_list):
+            for k, v in a.items():
+                assert (v is None and b[k] is None) or math.isclose(v, b[k], rel_tol=1e-12, abs_tol=1e-15), k
