@@ -23,7 +23,6 @@ every deviation from the paper; the short form:
 from __future__ import annotations
 
 import functools
-import math
 import sys
 from dataclasses import dataclass
 
@@ -35,6 +34,7 @@ from orthosim.actuator.model import kernel_constants
 from orthosim.control import desired as _desired
 from orthosim.control import observer as _observer
 from orthosim.control.desired import DesiredPressureMap, desired_one
+from orthosim.control.options import check_option_fields
 from orthosim.control.observer import SpoolObserver, spool_update
 from orthosim.control.types import ControlOutput, Measurement, Reference
 
@@ -63,32 +63,17 @@ class BacksteppingOptions:
     alpha_volume: float = 1.0  # controller's α for the piston's compression term
 
     def __post_init__(self) -> None:
-        validate_options(self, nonnegative=("lambda_1_s", "eta_1_pa_s", "eta_2_m2_s",
-                                            "cross_weight_m4_pa2", "pressure_margin_pa"),
-                         positive=("phi_1_pa", "phi_2_m2", "area_slope_floor_m2", "mu_floor_fraction",
-                                   "integral_limit_pa", "alpha_in", "alpha_out", "alpha_volume"))
+        check_option_fields(
+            "controller", self,
+            nonnegative=("lambda_1_s", "eta_1_pa_s", "eta_2_m2_s", "cross_weight_m4_pa2", "pressure_margin_pa"),
+            positive=("phi_1_pa", "phi_2_m2", "area_slope_floor_m2", "mu_floor_fraction", "integral_limit_pa",
+                      "alpha_in", "alpha_out", "alpha_volume"))
         if self.mu_floor_fraction >= 1:
             raise ValueError(f"mu_floor_fraction = {self.mu_floor_fraction!r}: expected a value in (0, 1)")
 
     @property
     def thermo(self) -> Thermo:
         return Thermo(self.alpha_in, self.alpha_out, self.alpha_volume)
-
-
-def validate_options(opts: object, nonnegative: tuple[str, ...] = (), positive: tuple[str, ...] = ()) -> None:
-    """Type- and range-check float fields of a frozen options dataclass; errors name the field."""
-    for name in nonnegative + positive:
-        value = getattr(opts, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise ValueError(f"controller option '{name}' = {value!r}: expected a number")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ValueError(f"controller option '{name}' = {value!r}: expected a finite number")
-        if name in positive and not value > 0:
-            raise ValueError(f"controller option '{name}' = {value!r}: expected a value > 0")
-        if name in nonnegative and not value >= 0:
-            raise ValueError(f"controller option '{name}' = {value!r}: expected a value >= 0")
-        object.__setattr__(opts, name, value)
 
 
 # ----------------------------------------------------------------------------------------------------

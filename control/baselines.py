@@ -24,8 +24,9 @@ from orthosim.actuator.model import kernel_constants
 from orthosim.control import backstepping as _backstepping
 from orthosim.control import desired as _desired
 from orthosim.control.backstepping import (_sonic_flux_per_pa, flow_branch_one, requested_rate,
-                                           step_inputs, validate_options, virtual_area)
+                                           step_inputs, virtual_area)
 from orthosim.control.desired import DesiredPressureMap, desired_one
+from orthosim.control.options import check_option_fields
 from orthosim.control.types import ControlOutput, Measurement, Reference
 
 # ----------------------------------------------------------------------------------------------------
@@ -47,9 +48,10 @@ class SMCOptions:
     alpha_volume: float = 1.0
 
     def __post_init__(self) -> None:
-        validate_options(self, nonnegative=("lambda_1_s", "eta_pa_s", "pressure_margin_pa"),
-                         positive=("phi_pa", "mu_floor_fraction", "integral_limit_pa", "alpha_in",
-                                   "alpha_out", "alpha_volume"))
+        check_option_fields("controller", self,
+                            nonnegative=("lambda_1_s", "eta_pa_s", "pressure_margin_pa"),
+                            positive=("phi_pa", "mu_floor_fraction", "integral_limit_pa", "alpha_in",
+                                      "alpha_out", "alpha_volume"))
         if self.mu_floor_fraction >= 1:
             raise ValueError(f"mu_floor_fraction = {self.mu_floor_fraction!r}: expected a value in (0, 1)")
 
@@ -148,7 +150,8 @@ class PIOptions:
     pressure_margin_pa: float = 0.0
 
     def __post_init__(self) -> None:
-        validate_options(self, nonnegative=("kp_per_pa", "ki_per_pa_s", "pressure_margin_pa"))
+        check_option_fields("controller", self,
+                            nonnegative=("kp_per_pa", "ki_per_pa_s", "pressure_margin_pa"))
 
 
 def _make_pi_kernel(digest: str):

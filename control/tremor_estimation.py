@@ -43,6 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
+from orthosim.control.options import check_option_fields
+
 KINDS = ("bandpass", "wflc", "bmflc")
 
 
@@ -55,26 +57,8 @@ class TremorEstimate:
     amplitude: np.ndarray  # estimated amplitude of the fundamental at the input (input unit)
 
 
-def _check(prefix, opts, positive=(), nonnegative=(), integers=()):
-    for name in positive + nonnegative:
-        value = getattr(opts, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-                or not math.isfinite(value):
-            raise ValueError(f"{prefix} option '{name}' = {value!r}: expected a finite number")
-        if name in positive and not value > 0:
-            raise ValueError(f"{prefix} option '{name}' = {value!r}: expected a value > 0")
-        if name in nonnegative and not value >= 0:
-            raise ValueError(f"{prefix} option '{name}' = {value!r}: expected a value >= 0")
-        object.__setattr__(opts, name, float(value))
-    for name, lo, hi in integers:
-        value = getattr(opts, name)
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
-            raise ValueError(f"{prefix} option '{name}' = {value!r}: expected an integer {lo} … {hi}")
-        object.__setattr__(opts, name, int(value))
-
-
 def _check_front(prefix, opts):
-    _check(prefix, opts, positive=("highpass_hz", "lowpass_hz"),
+    check_option_fields(prefix, opts, positive=("highpass_hz", "lowpass_hz"),
            integers=(("decimation", 1, 32), ("highpass_order", 1, 8), ("lowpass_order", 0, 8)))
     if not opts.lowpass_hz > opts.highpass_hz:
         raise ValueError(f"{prefix} option 'lowpass_hz' = {opts.lowpass_hz!r}: expected a value > "
@@ -82,7 +66,7 @@ def _check_front(prefix, opts):
 
 
 def _check_band(prefix, opts):
-    _check(prefix, opts, positive=("min_frequency_hz", "max_frequency_hz"))
+    check_option_fields(prefix, opts, positive=("min_frequency_hz", "max_frequency_hz"))
     if not opts.max_frequency_hz > opts.min_frequency_hz:
         raise ValueError(f"{prefix} option 'max_frequency_hz' = {opts.max_frequency_hz!r}: expected a "
                          f"value > min_frequency_hz ({opts.min_frequency_hz!r})")
@@ -107,7 +91,7 @@ class BandpassOptions:
     def __post_init__(self) -> None:
         _check_front("bandpass", self)
         _check_band("bandpass", self)
-        _check("bandpass", self, positive=("initial_frequency_hz", "rms_window_s"), nonnegative=("hysteresis",),
+        check_option_fields("bandpass", self, positive=("initial_frequency_hz", "rms_window_s"), nonnegative=("hysteresis",),
                integers=(("crossing_periods", 1, 50),))
 
 
@@ -132,7 +116,7 @@ class WFLCOptions:
     def __post_init__(self) -> None:
         _check_front("wflc", self)
         _check_band("wflc", self)
-        _check("wflc", self, positive=("initial_frequency_hz", "power_window_s", "mu1"),
+        check_option_fields("wflc", self, positive=("initial_frequency_hz", "power_window_s", "mu1"),
                nonnegative=("mu0", "mub"), integers=(("harmonics", 1, 5),))
 
 
@@ -155,7 +139,7 @@ class BMFLCOptions:
     def __post_init__(self) -> None:
         _check_front("bmflc", self)
         _check_band("bmflc", self)
-        _check("bmflc", self, positive=("spacing_hz", "mu", "frequency_window_hz"),
+        check_option_fields("bmflc", self, positive=("spacing_hz", "mu", "frequency_window_hz"),
                nonnegative=("amplitude_smoothing_s",))
 
 
