@@ -33,6 +33,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.add_parser("info", help="versions, plugin library and whether orthosim.pneumatic is registered")
     from orthosim.sims import commands  # `run` and `list` (sims/commands.py)
     from orthosim.sims.check import add_check_subcommand  # `check` (sims/check.py)
+    from orthosim.sims.montecarlo import add_montecarlo_subcommand  # `montecarlo` (sims/montecarlo.py)
     from orthosim.sims.tune import add_tune_subcommand  # `tune` (sims/tune.py)
     from orthosim.sims.view import add_view_subcommand  # `view` (sims/view.py)
 
@@ -40,6 +41,7 @@ def _build_parser() -> argparse.ArgumentParser:
     add_view_subcommand(sub)
     add_check_subcommand(sub)
     add_tune_subcommand(sub)
+    add_montecarlo_subcommand(sub)
     return parser
 
 
@@ -85,6 +87,10 @@ def main(argv: list[str] | None = None) -> int:
         from orthosim.sims.tune import cmd_tune
 
         return cmd_tune(args)
+    if args.command == "montecarlo":
+        from orthosim.sims.montecarlo import cmd_montecarlo
+
+        return cmd_montecarlo(args)
     parser.error(f"unknown command {args.command!r}")
     return 2
 

@@ -12,18 +12,22 @@
     below the 0.25 V zero; "max": full scale, a line shorted to the supply rail); sensor_stuck (holds the
     value it read on the last tick before start_s); valve_stuck `command` (the spool command the valve is
     stuck at, in [-1, 1]; default 1 = open to the supply); vented `leak_area_m2` (the opening to the
-    atmosphere, m²; default 4.9e-6, a 2.5 mm bore hose off, about 2.5x the valve's full area).
+    atmosphere, m²; default 4.9e-6, a 2.5 mm bore hose off, about 2.5x the valve's full area) and
+    `valve_connected` (default false: the hose is off, so the valve's flow no longer reaches the chamber,
+    modelled as that valve closed (its air, blown into the room, is not counted in supply_mass_kg); true:
+    a leak with the valve still connected, e.g. a cracked fitting).
 
 What each kind touches (`FaultSchedule`): supply_drop and vented the plant, through the plugin's runtime
 fault inputs (actuator_dynprm[2] supply change and [1] leak area, docs/pneumatic.md "Extras, default
 off"); sensor_dropout and sensor_stuck the pressure measurement the controller gets (never NaN: a real
-ADC gives a number, here the clipped bottom or top of the range or the held sample); valve_stuck the valve
-command written to the plant after the controller (the controller is not told). The controller keeps
+ADC gives a number, here the clipped bottom or top of the range or the held sample); valve_stuck (and a
+vented chamber's disconnected valve) the valve command written to the plant after the controller (the
+controller is not told). The controller keeps
 running on what it sees; the recorded `pressure_*_measured_pa` and `valve_*_command` are the faulty ones.
 
 Metrics (`fault_metrics`, the `faults` section of metrics.json): per fault, its window, the windows
 before it (up to 1 s, after the metrics transient), during it and the recovery window after it (up to
-2 s); in each the force tracking error RMS (force_n − force_desired_n), the peak chamber pressures and
+3 s); in each the force tracking error RMS (force_n − force_desired_n), the peak chamber pressures and
 the fraction of ticks with a saturated valve command (|u| ≥ 0.999); for tremor runs the tremor amplitude
 (3–12 Hz band of wrist angle − voluntary target, causal 4th-order Butterworth, RMS,
 degrees) and its reduction against the baseline in
@@ -50,11 +54,11 @@ _KIND_KEYS = {
     "sensor_dropout": ("reading",),
     "sensor_stuck": (),
     "valve_stuck": ("command",),
-    "vented": ("leak_area_m2",),
+    "vented": ("leak_area_m2", "valve_connected"),
 }
 _COMMON = ("kind", "start_s", "end_s", "chamber")
 PRE_WINDOW_S = 1.0
-RECOVERY_WINDOW_S = 2.0
+RECOVERY_WINDOW_S = 3.0
 FORCE_RMS_WINDOW_S = 0.2
 TREMOR_RMS_WINDOW_S = 0.5
 RECOVERY_FACTOR = 1.5
@@ -72,6 +76,7 @@ class Fault:
     reading: str = "min"  # sensor_dropout
     command: float = 1.0  # valve_stuck
     leak_area_m2: float = DEFAULT_LEAK_AREA_M2  # vented
+    valve_connected: bool = False  # vented: false = hose off (the valve no longer reaches the chamber)
 
     @property
     def chambers(self) -> tuple[int, ...]:
@@ -121,6 +126,7 @@ def parse_faults(data: Any, duration_s: float, key: str = "faults") -> tuple[Fau
             if not 0 < a <= 1e-3:
                 raise ScenarioError(t.key("leak_area_m2"), a, "an area in (0, 1e-3] m²")
             values["leak_area_m2"] = a
+            values["valve_connected"] = t.get("valve_connected", "bool", False)
         out.append(Fault(**values))
     return tuple(out)
 
@@ -195,11 +201,11 @@ class FaultSchedule:
             return out
         u = None
         for i, f in enumerate(self.faults):
-            if self.active[i, k] and f.kind == "valve_stuck":
+            if self.active[i, k] and (f.kind == "valve_stuck" or (f.kind == "vented" and not f.valve_connected)):
                 if u is None:
                     u = np.array(out.valve_command, dtype=float, copy=True)
                 for c in f.chambers:
-                    u[:, c] = f.command
+                    u[:, c] = f.command if f.kind == "valve_stuck" else 0.0
         if u is None:
             return out
         return dataclasses.replace(out, valve_command=u)

@@ -94,11 +94,26 @@ class Guard:
             self.q_names[int(m.jnt_qposadr[j])] = f"qpos of joint '{name}'"
             self.v_names[int(m.jnt_dofadr[j])] = f"qvel of joint '{name}'"
         self.warnings = [(int(getattr(mujoco.mjtWarning, w)), w, text) for w, text in FATAL_WARNINGS.items()]
-        self.seen = [int(d.warning[i].number) for i, _, _ in self.warnings]
+        self.warning_idx = np.array([i for i, _, _ in self.warnings])
+        self.seen = np.asarray(d.warning.number)[self.warning_idx].copy()
+        self.bounds_lo = np.full(m.na, -1e300)  # finite: ±inf fail the fast path too
+        self.bounds_hi = np.full(m.na, 1e300)
+        self.bounds_lo[plant.pressure_idx], self.bounds_hi[plant.pressure_idx] = self.p_lo, self.p_hi
+        self.bounds_lo[plant.spool_idx], self.bounds_hi[plant.spool_idx] = -GUARD_SPOOL, GUARD_SPOOL
         self.actuator_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, i) or f"actuator {i}"
                                for i in range(m.nu)]
 
     def check(self, time_s: float) -> None:
+        d = self.data
+        act, qvel = d.act, d.qvel
+        # fast path (one numpy expression per array; NaN fails every comparison)
+        if (not (np.asarray(d.warning.number)[self.warning_idx] > self.seen).any()
+                and ((act >= self.bounds_lo) & (act <= self.bounds_hi)).all()
+                and np.isfinite(d.qpos).all() and (np.abs(qvel) <= GUARD_QVEL).all()):
+            return
+        self._diagnose(time_s)
+
+    def _diagnose(self, time_s: float) -> None:
         d = self.data
         for (i, name, text), seen in zip(self.warnings, self.seen):
             if d.warning[i].number > seen:

@@ -83,7 +83,7 @@ def test_schedule_applies_each_kind_in_its_window_only():
 
 
 FAULTS = {
-    "supply_drop": 'kind = "supply_drop", start_s = 0.6, end_s = 0.9, pressure_pa = 3e5',
+    "supply_drop": 'kind = "supply_drop", start_s = 0.6, end_s = 0.9, pressure_pa = 4e5',  # 6 -> 2 bar
     "sensor_dropout": 'kind = "sensor_dropout", start_s = 0.6, end_s = 0.9',
     "sensor_stuck": 'kind = "sensor_stuck", start_s = 0.6, end_s = 0.9',
     "valve_stuck": 'kind = "valve_stuck", start_s = 0.6, end_s = 0.9, command = 1.0',
@@ -109,16 +109,21 @@ def test_each_fault_runs_finite_is_reported_and_tracking_recovers(kind, nominal)
     assert f["kind"] == kind and f["start_s"] == 0.6 and f["end_s"] == 0.9
     assert f["during"]["force_rms_error_n"] > f["before"]["force_rms_error_n"]  # the fault has an effect
     assert f["recovered"] is True and f["force_recovery_s"] < 0.4
-    assert f["recovery"]["force_rms_error_n"] < 3 * f["before"]["force_rms_error_n"] + 0.2
     t = tr["time_s"]
+    late = t >= 1.2  # 0.3 s after the fault cleared: back to the nominal run's error
+    err = tr["force_n"] - tr["force_desired_n"]
+    err0 = nominal.traces["force_n"] - nominal.traces["force_desired_n"]
+    assert np.sqrt(np.mean(err[late] ** 2)) < 2 * np.sqrt(np.mean(err0[late] ** 2)) + 0.05
     during = (t >= 0.6) & (t < 0.9)
     if kind == "sensor_dropout":
         assert np.all(tr["pressure_a_measured_pa"][during] == 0.0)
     if kind == "vented":
-        assert tr["pressure_a_pa"][during][-100:].mean() < 0.6 * nominal.traces["pressure_a_pa"][during][-100:].mean()
+        assert tr["pressure_a_pa"][during][-100:].max() < 1.05e5  # at atmosphere: the hose is off
+        assert np.all(tr["valve_a_command"][during] == 0.0)  # the valve no longer reaches the chamber
     if kind == "supply_drop":
         # nothing much above the dropped supply (the moving piston compresses a little beyond it)
-        assert tr["pressure_a_pa"][during].max() < 3.05e5 < nominal.traces["pressure_a_pa"][during].max()
+        end = during & (t >= 0.8)
+        assert tr["pressure_a_pa"][end].max() < 2.05e5 < nominal.traces["pressure_a_pa"][end].max()
     if kind == "valve_stuck":
         assert np.all(tr["valve_a_command"][during] == 1.0)
     # before the fault the run is the nominal one

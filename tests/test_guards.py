@@ -77,6 +77,7 @@ def test_nan_command_from_a_controller_is_named(tmp_path):
     ("act", 1e8, "chamber a gauge pressure"),
     ("act", -3e5, "chamber a gauge pressure"),
     ("spool", 50.0, "chamber b spool"),
+    ("mass", np.inf, "chamber a supply air drawn"),
     ("qpos", np.inf, "qpos of joint"),
     ("qvel", 1e6, "qvel of joint"),
 ])
@@ -90,6 +91,8 @@ def test_guard_names_each_quantity(where, value, named):
         d.act[plant.pressure_idx[0]] = value
     elif where == "spool":
         d.act[plant.spool_idx[1]] = value
+    elif where == "mass":
+        d.act[plant.mass_idx[0]] = value
     elif where == "qpos":
         d.qpos[plant.qpos_adr] = value
     else:

@@ -82,3 +82,25 @@ def test_a_perturbed_run_reports_its_draw():
     assert m["uncertainty"]["dead_volume_a_factor"] == unc.sample(s).dead_volume_a
     assert m["uncertainty"]["plant"]["supply_pressure"] == pytest.approx(6e5 * unc.sample(s).supply_pressure)
     assert m["force_rms_error_n"] < 5.0  # the nominal controller still tracks the perturbed plant
+
+
+def test_montecarlo_writes_per_run_rows_and_a_summary(tmp_path):
+    import json
+
+    from orthosim.sims.montecarlo import main, run_montecarlo
+
+    s = dataclasses.replace(scenario(), duration_s=0.6, settle_s=0.05, transient_s=0.2, checks=())
+    rows, summary = run_montecarlo(s, 3, jobs=1, out_dir=tmp_path / "mc")
+    assert [r["draw"] for r in rows] == [0, 1, 2] and all(r["status"] == "ok" for r in rows)
+    assert len({r["dead_volume_a_factor"] for r in rows}) == 3
+    assert summary["failures"] == 0 and summary["metrics"]["force_rms_error_n"]["n"] == 3
+    saved = json.loads((tmp_path / "mc" / "summary.json").read_text())
+    assert saved["runs"] == 3 and not saved["interrupted"]
+    lines = (tmp_path / "mc" / "runs.csv").read_text().splitlines()
+    assert len(lines) == 4 and lines[0].startswith("draw,seed,")
+    # a run that blows up is counted as a failure with its message; exit status 1
+    code = main(["montecarlo", "paper-fig4", "--runs", "1", "--jobs", "1", "--duration", "0.7", "--out",
+                 str(tmp_path / "bad"), "--set", "physics.timestep_s=0.01", "control_rate_hz=100"])
+    assert code == 1
+    bad = json.loads((tmp_path / "bad" / "summary.json").read_text())
+    assert bad["failures"] == 1 and "simulation diverged at t = " in bad["failed_runs"][0]["error"]
