@@ -112,12 +112,21 @@ class WFLCOptions:
     max_frequency_hz: float = 12.0
     initial_frequency_hz: float = 7.0
     power_window_s: float = 0.5  # time constant of the power estimate that normalises µ0
+    # Loss of lock (see class docs): ω0 within `relock_edge_hz` of a band edge for `relock_hold_s` → a
+    # band-energy check over the last `relock_window_s` of y; if its strongest frequency is at least
+    # `relock_min_jump_hz` from ω0, ω0 restarts there with the weights cleared. relock_hold_s = 0: off.
+    relock_edge_hz: float = 0.75
+    relock_hold_s: float = 0.25
+    relock_window_s: float = 1.0
+    relock_min_jump_hz: float = 1.0
+    relock_freeze_s: float = 1.0  # after a re-initialisation ω0 is held there this long (weights adapt)
 
     def __post_init__(self) -> None:
         _check_front("wflc", self)
         _check_band("wflc", self)
-        check_option_fields("wflc", self, positive=("initial_frequency_hz", "power_window_s", "mu1"),
-               nonnegative=("mu0", "mub"), integers=(("harmonics", 1, 5),))
+        check_option_fields("wflc", self, positive=("initial_frequency_hz", "power_window_s", "mu1",
+                                                    "relock_window_s", "relock_min_jump_hz"),
+               nonnegative=("mu0", "mub", "relock_edge_hz", "relock_hold_s", "relock_freeze_s"), integers=(("harmonics", 1, 5),))
 
 
 @dataclass(frozen=True)
@@ -394,20 +403,87 @@ class WFLCEstimator(_Base):
         self.w_lo = 2 * np.pi * o.min_frequency_hz * self.front.dt
         self.w_hi = 2 * np.pi * o.max_frequency_hz * self.front.dt
         self.p_floor = 1e-12
+        # loss-of-lock detector: consecutive internal samples with ω0 near a band edge, and a ring buffer
+        # of y for the band-energy check (Hann window, candidates every 0.25 Hz across the band)
+        dt = self.front.dt
+        self.edge_lo = 2 * np.pi * (o.min_frequency_hz + o.relock_edge_hz) * dt
+        self.edge_hi = 2 * np.pi * (o.max_frequency_hz - o.relock_edge_hz) * dt
+        self.hold_n = max(1, int(round(o.relock_hold_s / dt))) if o.relock_hold_s > 0 else 0
+        self.edge_n = np.zeros(b, dtype=np.int64)
+        nbuf = max(8, int(round(o.relock_window_s / dt)))
+        self.buf = np.zeros((b, nbuf))
+        self.n = 0
+        self.f_cand = np.arange(o.min_frequency_hz, o.max_frequency_hz + 1e-9, 0.25)
+        arg = 2 * np.pi * np.outer(np.arange(nbuf) * dt, self.f_cand)  # (nbuf, K), oldest sample first
+        hann = 0.5 - 0.5 * np.cos(2 * np.pi * (np.arange(nbuf) + 0.5) / nbuf)
+        self.dft_c = hann[:, None] * np.cos(arg)
+        self.dft_s = hann[:, None] * np.sin(arg)
+        self.relocks = np.zeros(b, dtype=np.int64)  # number of re-initialisations (diagnostic)
+        self.freeze_n = np.zeros(b, dtype=np.int64)  # internal samples left with ω0 held
+        self.freeze_len = int(round(o.relock_freeze_s / dt))
+
+    def _relock(self):
+        """Loss-of-lock check (per member, after the update of ω0)."""
+        nbuf = self.buf.shape[1]
+        near = ((self.w0 <= self.edge_lo) | (self.w0 >= self.edge_hi)) & (self.freeze_n == 0)
+        self.edge_n = np.where(near, self.edge_n + 1, 0)
+        due = self.edge_n >= self.hold_n
+        if self.n < nbuf or not due.any():
+            return
+        rows = np.nonzero(due)[0]
+        self.edge_n = np.where(due, 0, self.edge_n)
+        # ring buffer in time order (oldest first): the newest sample is at (n − 1) mod nbuf
+        order = (np.arange(nbuf) + self.n) % nbuf
+        seg = self.buf[rows][:, order]
+        pw = _row_dot(seg, self.dft_c) ** 2 + _row_dot(seg, self.dft_s) ** 2  # (R, K), row-wise sums
+        k = np.clip(np.argmax(pw, axis=1), 1, len(self.f_cand) - 2)
+        # parabolic interpolation of log power around the strongest candidate (within ± half a step)
+        lp = np.log(np.maximum(pw[np.arange(len(rows))[:, None], k[:, None] + np.arange(-1, 2)], 1e-300))
+        den = lp[:, 0] - 2 * lp[:, 1] + lp[:, 2]
+        off = np.where(den < 0, 0.5 * (lp[:, 0] - lp[:, 2]) / np.where(den < 0, den, -1.0), 0.0)
+        f_peak = self.f_cand[k] + 0.25 * np.clip(off, -0.5, 0.5)
+        f_now = self.w0[rows] * (1.0 / (2 * np.pi * self.front.dt))
+        jump = np.abs(f_peak - f_now) >= self.options.relock_min_jump_hz
+        if not jump.any():
+            return
+        rows, f_peak = rows[jump], f_peak[jump]
+        self.w0 = self.w0.copy()
+        self.w0[rows] = 2 * np.pi * f_peak * self.front.dt
+        self.ws = self.ws.copy()
+        self.wc = self.wc.copy()
+        self.ws[rows] = 0.0
+        self.wc[rows] = 0.0
+        self.wb = self.wb.copy()
+        self.wb[rows] = 0.0
+        self.relocks = self.relocks.copy()
+        self.relocks[rows] += 1
+        self.freeze_n = self.freeze_n.copy()
+        self.freeze_n[rows] = self.freeze_len
 
     def _track(self, y):
         o = self.options
+        if self.hold_n:
+            self.buf[:, self.n % self.buf.shape[1]] = y
+            self.n += 1
         rphi = self.phi[:, None] * self.r
         s, c = np.sin(rphi), np.cos(rphi)
         e = y - (self.ws * s + self.wc * c).sum(axis=1) - self.wb
         self.p = self.p + self.alpha * (y * y - self.p)
         grad = (self.r * (self.ws * c - self.wc * s)).sum(axis=1)
-        self.w0 = np.clip(self.w0 + (2 * o.mu0) * e * grad / (self.p + self.p_floor), self.w_lo, self.w_hi)
+        w0 = np.clip(self.w0 + (2 * o.mu0) * e * grad / (self.p + self.p_floor), self.w_lo, self.w_hi)
+        if self.hold_n:
+            frozen = self.freeze_n > 0
+            self.w0 = np.where(frozen, self.w0, w0)
+            self.freeze_n = np.where(frozen, self.freeze_n - 1, 0)
+        else:
+            self.w0 = w0
         k = (2 * o.mu1) * e[:, None]
         self.ws = self.ws + k * s
         self.wc = self.wc + k * c
         if o.mub:
             self.wb = self.wb + 2 * o.mub * e
+        if self.hold_n:
+            self._relock()
         f = self.w0 * (1.0 / (2 * np.pi * self.front.dt))
         # complex amplitudes c_r = w_c − j w_s (Re(c e^{jθ}) = w_c cos θ + w_s sin θ), referred to the input
         cr = (self.wc - 1j * self.ws) * self.front.inverse(f[:, None] * self.r)

@@ -96,3 +96,27 @@ def test_unknown_kind_and_option():
     with pytest.raises(ValueError, match="lowpass_hz"):
         make_estimator("bmflc", 0.01, decimation=4)  # a 25 Hz internal rate cannot hold a 14 Hz low-pass
     assert estimator_options("bmflc")().spacing_hz > 0
+
+
+#: documented re-lock time of the WFLC after a disturbance that dragged it to the band edge (docs/tremor.md)
+RELOCK_S = 0.5
+
+
+def test_wflc_relocks_after_a_disturbance():
+    """6 Hz tremor, then 1 s of a large 2.5 Hz disturbance (below the band: it drags ω0 to the 3 Hz edge),
+    then tremor again: the loss-of-lock check restarts ω0 at the strongest band, within RELOCK_S of the
+    disturbance's end; without it (relock_hold_s = 0) the WFLC is still off 1 s later."""
+    t = np.arange(int(8.0 / DT)) * DT
+    rng = np.random.default_rng(0)
+    tremor = np.radians(1.0) * (np.sin(2 * np.pi * 6.0 * t) + 0.2 * np.sin(4 * np.pi * 6.0 * t + 1.0))
+    during = (t >= 4.0) & (t < 5.0)
+    x = 0.05 + tremor + np.where(during, np.radians(1.5) * np.sin(2 * np.pi * 2.5 * (t - 4.0)), 0.0)
+    x = np.repeat((x + 1.7e-4 * rng.standard_normal(t.size))[:, None], 2, axis=1)
+    _, f, a = run("wflc", x)
+    _, f_off, _ = run("wflc", x, relock_hold_s=0.0)
+    np.testing.assert_array_equal(f[:, 0], f[:, 1])
+    assert f[during, 0].min() < 4.0  # the disturbance did drag the estimate
+    after = t >= 5.0 + RELOCK_S
+    assert np.all(np.abs(f[after, 0] - 6.0) < 0.3)
+    assert np.all(np.abs(a[t >= 6.0, 0] / np.radians(1.0) - 1) < 0.2)
+    assert np.abs(f_off[(t >= 5.5) & (t < 6.0), 0] - 6.0).max() > 1.0  # the check is what re-locks it
