@@ -73,8 +73,13 @@ def test_threshold_messages():
 def test_builtin_suites_are_valid_and_checked_before_running(name):
     suite = load_suite(name)
     assert suite.name == name and suite.cases
+    from orthosim.sims.scenario import load_scenario
+
     for case in suite.cases:
         assert case.thresholds
+        if load_scenario(case.scenario, case.overrides).has_wearer:
+            assert case.metric_names is None  # tremor metrics are named only after the run
+            continue
         assert case.metric_names is not None  # bench scenarios: names known before the run
         assert all(t.metric in case.metric_names for t in case.thresholds)
         assert len(set(case.test_names())) == len(case.test_names())
@@ -88,7 +93,9 @@ def test_quick_suite_is_short():
 
         s = load_scenario(case.scenario, case.overrides)
         simulated += s.settle_s + (case.duration_s or s.duration_s)
-    assert simulated < 8.0  # s simulated: < 30 s of wall time even at 0.3x real time
+    # s simulated (tremor cases run their orthosis-off baseline too): < 30 s of wall time even at
+    # 0.5x real time; measured 3.6 s wall on 2026-12-14
+    assert simulated < 15.0
 
 
 def test_flatten_and_compact_metric_names():
