@@ -11,6 +11,8 @@ Prints, from one invocation:
 3. where the time goes per control tick (instrumented run: physics, plant read, sensors, controller,
    the rest of the loop);
 4. a cProfile top list of a shorter run.
+
+1 and 2 are `orthosim.sims.perf.closed_loop` (also in `orthosim bench`).
 """
 
 from __future__ import annotations
@@ -21,12 +23,11 @@ import io
 import pstats
 import time
 
-import mujoco
 import numpy as np
 
 from orthosim.sims import loop
 from orthosim.sims.api import run_scenario
-from orthosim.sims.scenario import load_scenario
+from orthosim.sims.perf import closed_loop
 
 
 class Timed:
@@ -42,24 +43,6 @@ class Timed:
         finally:
             self.total += time.perf_counter() - t
             self.calls += 1
-
-
-def bare_physics(scenario, n_ticks: int) -> tuple[float, float, int]:
-    model = loop.build_model(scenario)
-    nstep = loop.steps_per_tick(model, scenario.control_rate_hz)
-    data = mujoco.MjData(model)
-    data.act[model.actuator_actadr[:2]] = 1.7e5  # chambers near the run's pressures
-    data.ctrl[:2] = 0.05
-    t = time.perf_counter()
-    mujoco.mj_step(model, data, nstep * n_ticks)
-    one_call = time.perf_counter() - t
-    mujoco.mj_resetData(model, data)
-    data.ctrl[:2] = 0.05
-    t = time.perf_counter()
-    for _ in range(n_ticks):
-        mujoco.mj_step(model, data, nstep)
-    per_tick = time.perf_counter() - t
-    return one_call, per_tick, nstep
 
 
 def instrumented(scenario) -> dict[str, float]:
@@ -96,18 +79,15 @@ def main() -> None:
     ap.add_argument("--top", type=int, default=15)
     args = ap.parse_args()
 
-    scenario = load_scenario("paper-fig4").with_duration(args.duration)
-    result = run_scenario(scenario)
-    run = result.metrics["run"]
-    n_ticks = len(result.traces)
+    c = closed_loop(args.duration)
+    scenario, result, run, n_ticks = c["scenario"], c["result"], c["run"], c["n_ticks"]
     print(f"paper-fig4, {args.duration:g} s (+{scenario.settle_s:g} s settling), {run['integrator']} "
           f"timestep {run['physics_timestep_s']:g} s, {run['physics_steps_per_tick']} steps per "
           f"{1e3 / run['control_rate_hz']:g} ms tick, {n_ticks} ticks")
     print(f"  closed loop: {run['wall_time_s']:.2f} s wall, real-time factor {run['real_time_factor']:.2f}x"
           f"   (force error {result.metrics['force_rms_error_pct']:.3g} %, passed={result.passed})")
 
-    one_call, per_tick, nstep = bare_physics(scenario, n_ticks)
-    sim = n_ticks / scenario.control_rate_hz
+    one_call, per_tick, nstep, sim = c["bare_one_call_s"], c["bare_per_tick_s"], c["nstep"], c["simulated_s"]
     print(f"  bare physics, constant commands, one mj_step call: {one_call:.2f} s wall, "
           f"{sim / one_call:.1f}x real time, {1e6 * one_call / (n_ticks * nstep):.2f} µs per step")
     print(f"  bare physics, one mj_step(nstep={nstep}) per tick from Python: {per_tick:.2f} s wall, "

@@ -15,6 +15,7 @@ ratio = (sampler + import + write) / (run wall time − sampler), i.e. recording
 
 `--end-to-end` also times two whole `run_scenario` calls, rrd=True and rrd=False, once
 `run_scenario` writes DIR/recording.rrd itself (the loop engineer's wiring); until then it says so.
+The measurement is `orthosim.sims.perf.recording_overhead` (also in `orthosim bench`).
 """
 
 from __future__ import annotations
@@ -24,52 +25,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
-from orthosim.sims import loop as loop_mod
 from orthosim.sims import recording as R
 from orthosim.sims.api import run_scenario
-
-SCENARIO = "paper-fig4"
-
-
-def hooked_run(duration_s: float, display_rate_hz: float, out_dir: Path):
-    """run_scenario with a PoseSampler fed by MujocoPlant.read.
-
-    Returns (result, wall time, sampler, model, data)."""
-    holder: dict = {}
-    original_init, original_read = loop_mod.MujocoPlant.__init__, loop_mod.MujocoPlant.read
-
-    def init(self, model):
-        original_init(self, model)
-        holder["sampler"] = R.PoseSampler(model, display_rate_hz, holder["rate"])
-        holder["model"], holder["data"] = model, self.data
-
-    def read(self):
-        d = self.data
-        holder["sampler"].maybe_record(d.time, d)
-        return original_read(self)
-
-    from orthosim.sims.scenario import load_scenario
-
-    holder["rate"] = load_scenario(SCENARIO).control_rate_hz
-    loop_mod.MujocoPlant.__init__, loop_mod.MujocoPlant.read = init, read
-    try:
-        t0 = time.perf_counter()
-        result = run_scenario(SCENARIO, duration_s=duration_s, out_dir=out_dir, rrd=False)
-        wall = time.perf_counter() - t0
-    finally:
-        loop_mod.MujocoPlant.__init__, loop_mod.MujocoPlant.read = original_init, original_read
-    return result, wall, holder["sampler"], holder["model"], holder["data"]
-
-
-def sampler_cost(sampler: R.PoseSampler, model, data, n_ticks: int) -> float:
-    replay = R.PoseSampler(model, sampler.display_rate_hz, sampler.display_rate_hz * sampler.every,
-                           tendon=sampler.tendon_name)
-    t0 = time.perf_counter()
-    for _ in range(n_ticks):
-        replay.maybe_record(data.time, data)
-    return time.perf_counter() - t0
+from orthosim.sims.perf import RECORDING_SCENARIO as SCENARIO
+from orthosim.sims.perf import recording_overhead
 
 
 def end_to_end(duration_s: float, tmp: Path) -> None:
@@ -96,21 +55,10 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        result, wall, sampler, model, data = hooked_run(args.duration, args.display_rate, tmp)
-        n_ticks = len(result.traces)
-        t_sample = sampler_cost(sampler, model, data, n_ticks)
-        t0 = time.perf_counter()
-        import rerun  # noqa: F401 - first import (pyarrow, native bindings): part of the recording's cost
-
-        t_import = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        path = R.write_recording(tmp / R.RECORDING_FILENAME, model, result.traces, sampler,
-                                 scenario_name=SCENARIO, seed=result.scenario.seed)
-        t_write = time.perf_counter() - t0
-        size_mb = path.stat().st_size / 1e6
-        base = wall - t_sample
-        ratio = (t_sample + t_import + t_write) / base
-        cols = sum(1 for c in result.traces.names if c != "time_s")
+        r = recording_overhead(args.duration, args.display_rate, tmp)
+        n_ticks, sampler, model, cols = r["n_ticks"], r["sampler"], r["model"], r["columns"]
+        t_sample, t_import, t_write, size_mb = r["sample_s"], r["import_s"], r["write_s"], r["size_mb"]
+        base, ratio = r["base_s"], r["ratio"]
         print(f"{SCENARIO}, {args.duration:g} s (+ settle), {n_ticks} ticks, {cols} signal columns, "
               f"{sampler.n} 3D frames at {sampler.display_rate_hz:.1f} Hz, {model.nbody} bodies")
         print(f"run wall time without recording: {base:.3f} s")
@@ -120,7 +68,6 @@ def main() -> None:
         print(f"write_recording:                  {t_write * 1e3:.1f} ms ({size_mb:.2f} MB)")
         print(f"recording overhead ratio: {ratio:.4f} ({ratio:.2%} of the run; target < 10 %) "
               f"-> {'PASS' if ratio < 0.10 else 'FAIL'}")
-        np.testing.assert_equal(sampler.n, -(-n_ticks // sampler.every))
         if args.end_to_end:
             end_to_end(args.duration, tmp)
 

@@ -34,6 +34,7 @@ def _build_parser() -> argparse.ArgumentParser:
     from orthosim.sims import commands  # `run` and `list` (sims/commands.py)
     from orthosim.sims.check import add_check_subcommand  # `check` (sims/check.py)
     from orthosim.sims.montecarlo import add_montecarlo_subcommand  # `montecarlo` (sims/montecarlo.py)
+    from orthosim.sims.perf import add_bench_subcommand  # `bench` (sims/perf.py)
     from orthosim.sims.tune import add_tune_subcommand  # `tune` (sims/tune.py)
     from orthosim.sims.view import add_view_subcommand  # `view` (sims/view.py)
 
@@ -42,6 +43,7 @@ def _build_parser() -> argparse.ArgumentParser:
     add_check_subcommand(sub)
     add_tune_subcommand(sub)
     add_montecarlo_subcommand(sub)
+    add_bench_subcommand(sub)
     return parser
 
 
@@ -91,6 +93,10 @@ def main(argv: list[str] | None = None) -> int:
         from orthosim.sims.montecarlo import cmd_montecarlo
 
         return cmd_montecarlo(args)
+    if args.command == "bench":
+        from orthosim.sims.perf import cmd_bench
+
+        return cmd_bench(args)
     parser.error(f"unknown command {args.command!r}")
     return 2
 
