@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, IO
 
+from orthosim.sims.parallel import run_ordered
 from orthosim.sims.scenario import ScenarioError
 
 SUITE_DIR = Path(__file__).resolve().parent / "suites"
@@ -525,13 +526,6 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
-def _worker_init() -> None:
-    """Workers leave Ctrl-C to the parent (which terminates them): no tracebacks from every worker."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def run_suite(suite: Suite, *, jobs: int = 1, out_dir: str | Path | None = None, rrd: bool = False,
               progress: IO[str] | None = None) -> SuiteResult:
     """Run every case (in `jobs` worker processes when > 1; results in suite order). `out_dir`: each
@@ -562,36 +556,13 @@ def run_suite(suite: Suite, *, jobs: int = 1, out_dir: str | Path | None = None,
               file=progress, flush=True)
 
     jobs = max(1, min(int(jobs), n))
-    if jobs == 1:
-        for i, spec in enumerate(specs):
-            raw[i] = run_case(spec)
-            report(i)
-    else:
-        import multiprocessing
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-        ctx = multiprocessing.get_context("spawn")  # no fork of a process holding MuJoCo / thread pools
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init)
-        try:
-            futures = {pool.submit(run_case, spec): i for i, spec in enumerate(specs)}
-            pending = set(futures)
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in sorted(done, key=lambda f: futures[f]):
-                    i = futures[f]
-                    try:
-                        raw[i] = f.result()
-                    except Exception as exc:  # noqa: BLE001 — a worker died (e.g. killed by the OS)
-                        raw[i] = {"out_dir": specs[i]["out_dir"], "error": f"{type(exc).__name__}: {exc}",
-                                  "error_kind": "crash", "wall_time_s": 0.0,
-                                  "error_detail": traceback.format_exc()}
-                    report(i)
-        except BaseException:
-            for p in list((getattr(pool, "_processes", None) or {}).values()):
-                p.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown(wait=True)
+    def crash(i: int, exc: BaseException) -> dict[str, Any]:
+        return {"out_dir": specs[i]["out_dir"], "error": f"{type(exc).__name__}: {exc}",
+                "error_kind": "crash", "wall_time_s": 0.0,
+                "error_detail": "".join(traceback.format_exception(exc))}
+
+    run_ordered(run_case, specs, raw, jobs, report=report, crash=crash)
 
     results = [_result(c, r) for c, r in zip(suite.cases, raw)]
     for res in results:

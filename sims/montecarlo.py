@@ -34,6 +34,8 @@ import traceback
 from pathlib import Path
 from typing import Any
 
+from orthosim.sims.parallel import run_ordered
+
 #: Metrics summarised (those a run does not report are left out of its row).
 METRICS = (
     "tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db", "tremor_reduction_band_db",
@@ -79,12 +81,6 @@ def _run_one(scenario) -> dict[str, Any]:
         if isinstance(m.get(k), (int, float)) and not isinstance(m.get(k), bool):
             row[k] = float(m[k])
     return row
-
-
-def _worker_init() -> None:
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and terminates the pool
 
 
 def _percentile(xs, q):
@@ -152,39 +148,18 @@ def run_montecarlo(scenario, runs: int, *, jobs: int = 2, out_dir: str | Path | 
               file=progress, flush=True)
 
     jobs = max(1, min(int(jobs), runs))
-    if jobs == 1:
-        for i, s in enumerate(scenarios):
-            rows[i] = _run_one(s)
-            report(i)
-    else:
-        import multiprocessing
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-        ctx = multiprocessing.get_context("spawn")  # as `orthosim check`: no fork of a MuJoCo process
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init)
-        try:
-            futures = {pool.submit(_run_one, s): i for i, s in enumerate(scenarios)}
-            pending = set(futures)
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in sorted(done, key=lambda f: futures[f]):
-                    i = futures[f]
-                    try:
-                        rows[i] = f.result()
-                    except Exception as exc:  # noqa: BLE001 — a worker died
-                        rows[i] = {"draw": scenarios[i].uncertainty.seed, "seed": scenarios[i].seed,
-                                   "status": "crash", "error": f"{type(exc).__name__}: {exc}",
-                                   "wall_time_s": 0.0}
-                    report(i)
-        except BaseException as exc:
-            for p in list((getattr(pool, "_processes", None) or {}).values()):
-                p.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            if isinstance(exc, KeyboardInterrupt) and out_dir is not None and any(r is not None for r in rows):
-                finish([r for r in rows if r is not None], interrupted=True)
-                raise Interrupted(sum(r is not None for r in rows), runs) from None
-            raise
-        pool.shutdown(wait=True)
+    def crash(i: int, exc: BaseException) -> dict[str, Any]:
+        return {"draw": scenarios[i].uncertainty.seed, "seed": scenarios[i].seed, "status": "crash",
+                "error": f"{type(exc).__name__}: {exc}", "wall_time_s": 0.0}
+
+    try:
+        run_ordered(_run_one, scenarios, rows, jobs, report=report, crash=crash)
+    except KeyboardInterrupt:
+        if out_dir is not None and any(r is not None for r in rows):
+            finish([r for r in rows if r is not None], interrupted=True)
+            raise Interrupted(sum(r is not None for r in rows), runs) from None
+        raise
     return rows, finish(rows)
 
 
