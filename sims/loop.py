@@ -144,11 +144,14 @@ class Guard:
             raise SimulationDiverged(time_s, self.v_names[i], float(d.qvel[i]), f"|qvel| > {GUARD_QVEL:g}")
 
 
-def make_guard(plant) -> "Callable[[float], None] | None":
-    """The plant's `Guard.check` (None for plants without one MjData, e.g. a batch plant)."""
+def make_guard(plant, nstep: int) -> "tuple[Callable[[float], None] | None, int, float]":
+    """(check, every, dt_tick): the plant's `Guard.check` to call every `every` ticks (and on the last)
+    with the time at the end of the tick, tick length `dt_tick` s. check is None for plants without one
+    MjData (e.g. a batch plant)."""
     if not isinstance(plant, MujocoPlant):
-        return None
-    return Guard(plant).check
+        return None, 1, 0.0
+    dt_tick = nstep * float(plant.model.opt.timestep)
+    return Guard(plant).check, max(1, round(GUARD_INTERVAL_S / dt_tick)), dt_tick
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -390,9 +393,7 @@ def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, ve
     measure = None if vent else sensors.measure
     step = None if vent else controller.step
     times = refs.times_s.tolist()
-    guard = make_guard(plant)
-    dt_tick = nstep * float(plant.model.opt.timestep) if guard is not None else 0.0
-    guard_every = max(1, round(GUARD_INTERVAL_S / dt_tick)) if guard is not None else 1
+    guard, guard_every, dt_tick = make_guard(plant, nstep)
     sample = None if sampler is None else sampler.maybe_record
     for k in range(n):
         s = read()
@@ -740,9 +741,7 @@ def run_tremor_loop(plant: ForearmPlant, controller, sensors, estimator, suppres
     g_xp, g_q, g_arm = geometry.xp_m, geometry.wrist_rad, geometry.moment_arm_m
     interp = np.interp
     times = refs.times_s.tolist()
-    guard = make_guard(plant)
-    dt_tick = nstep * float(plant.model.opt.timestep) if guard is not None else 0.0
-    guard_every = max(1, round(GUARD_INTERVAL_S / dt_tick)) if guard is not None else 1
+    guard, guard_every, dt_tick = make_guard(plant, nstep)
     sample = None if sampler is None else sampler.maybe_record
     for k in range(n):
         s = read()
