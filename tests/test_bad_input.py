@@ -28,7 +28,7 @@ from pathlib import Path
 from xml.sax.saxutils import escape
 
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from orthosim.sims.scenario import ScenarioError, builtin_names, load_scenario, parse_override, resolve
@@ -372,11 +372,7 @@ def test_any_plugin_config_value_compiles_or_raises_value_error(key, value):
 # ----------------------------------------------------------------------------------------------------
 # CSV replay files (sims/wearer.py)
 
-try:
-    from orthosim.sims.wearer import read_csv_columns
-except ImportError:  # sims/wearer.py (the wearer's signals and CSV replay) not there yet
-    read_csv_columns = None
-needs_csv = pytest.mark.skipif(read_csv_columns is None, reason="sims/wearer.py (read_csv_columns) not present")
+from orthosim.sims.wearer import read_csv_columns  # noqa: E402
 
 
 def csv_file(text: str, name: str = "replay.csv") -> Path:
@@ -385,7 +381,6 @@ def csv_file(text: str, name: str = "replay.csv") -> Path:
     return path
 
 
-@needs_csv
 @pytest.mark.parametrize(("text", "named"), [
     ("time_s,angle_rad\n0,1\n1,2\n", "'torque_nm' missing"),
     ("torque_nm\n1\n2\n", "'time_s' missing"),
@@ -406,7 +401,6 @@ def test_csv_replay_errors_name_the_problem(text, named):
     assert "replay.csv" in str(info.value)
 
 
-@needs_csv
 def test_csv_replay_time_message_shows_plain_numbers():
     with pytest.raises(ValueError) as info:
         read_csv_columns(csv_file("time_s,torque_nm\n0,0.1\n0.5,0.2\n0.4,0.3\n"), ("time_s", "torque_nm"))
@@ -417,7 +411,6 @@ cell = st.one_of(st.sampled_from(["0", "1.5", "-2e-3", "nan", "inf", "", " ", "x
                  st.floats().map(repr), st.text(alphabet="0123456789.-e", max_size=6))
 
 
-@needs_csv
 @BOUNDED
 @given(header=st.lists(st.sampled_from(["time_s", "torque_nm", "angle_rad", "t", ""]), min_size=0, max_size=3),
        rows=st.lists(st.lists(cell, min_size=0, max_size=4), max_size=6),
@@ -445,13 +438,6 @@ lock_on_s = 0.5
 """
 
 
-def _wearer_scenarios_exist() -> bool:
-    from orthosim.sims import scenario
-
-    return "forearm_orthosis" in getattr(scenario, "BUILTIN_MODELS", {})
-
-
-@pytest.mark.skipif(not _wearer_scenarios_exist(), reason="no wearer model in sims/scenario.py yet")
 @pytest.mark.parametrize(("table", "column", "csv_text", "named"), [
     ("tremor", "torque_nm", "time_s,torque_nm\n0,0.1\n0.5,nan\n3,0.2\n", "column 'torque_nm' = 'nan'"),
     ("tremor", "torque_nm", "time_s,angle_rad\n0,0.1\n3,0.2\n", "'torque_nm' missing"),

@@ -313,23 +313,13 @@ def test_ctrl_c_writes_no_summary_and_no_junit(tmp_path):
         assert not [q for q in out.rglob("*") if q.is_file()]  # no case finished, nothing half-written
 
 
-@pytest.mark.skipif(os.environ.get("ORTHOSIM_CHECK_DEFAULT") != "1",
-                    reason="the full default suite (~10-40 s); set ORTHOSIM_CHECK_DEFAULT=1")
+@pytest.mark.skipif(not (os.environ.get("CI") or os.environ.get("ORTHOSIM_CHECK_DEFAULT") == "1"),
+                    reason="the full default suite (~40 s): runs in CI, or set ORTHOSIM_CHECK_DEFAULT=1")
 def test_default_suite_passes(tmp_path):
     r = run_check("--jobs", "2", "--out", str(tmp_path / "out"), "--junit", str(tmp_path / "junit.xml"))
     assert r.returncode == 0, r.stdout + r.stderr
 
 
-def _cli_has_check() -> bool:
-    from orthosim.sims import cli
-
-    try:
-        return "check" in cli._build_parser()._subparsers._group_actions[0].choices  # noqa: SLF001
-    except (AttributeError, IndexError):
-        return False
-
-
-@pytest.mark.skipif(not _cli_has_check(), reason="`check` is not wired into sims/cli.py yet")
 def test_orthosim_check_through_the_cli(tmp_path):
     path = write_suite(tmp_path, PASS_AND_FAIL.replace("fig4-tight", "tight"))
     r = subprocess.run([sys.executable, "-m", "orthosim.sims.cli", "check", str(path), "--out", str(tmp_path / "o"),
