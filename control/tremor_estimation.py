@@ -59,7 +59,7 @@ class TremorEstimate:
 
 def _check_front(prefix, opts):
     check_option_fields(prefix, opts, positive=("highpass_hz", "lowpass_hz"),
-           integers=(("decimation", 1, 32), ("highpass_order", 1, 8), ("lowpass_order", 0, 8)))
+                        integers=(("decimation", 1, 32), ("highpass_order", 1, 8), ("lowpass_order", 0, 8)))
     if not opts.lowpass_hz > opts.highpass_hz:
         raise ValueError(f"{prefix} option 'lowpass_hz' = {opts.lowpass_hz!r}: expected a value > "
                          f"highpass_hz ({opts.highpass_hz!r})")
@@ -91,8 +91,8 @@ class BandpassOptions:
     def __post_init__(self) -> None:
         _check_front("bandpass", self)
         _check_band("bandpass", self)
-        check_option_fields("bandpass", self, positive=("initial_frequency_hz", "rms_window_s"), nonnegative=("hysteresis",),
-               integers=(("crossing_periods", 1, 50),))
+        check_option_fields("bandpass", self, positive=("initial_frequency_hz", "rms_window_s"),
+                            nonnegative=("hysteresis",), integers=(("crossing_periods", 1, 50),))
 
 
 @dataclass(frozen=True)
@@ -124,9 +124,11 @@ class WFLCOptions:
     def __post_init__(self) -> None:
         _check_front("wflc", self)
         _check_band("wflc", self)
-        check_option_fields("wflc", self, positive=("initial_frequency_hz", "power_window_s", "mu1",
-                                                    "relock_window_s", "relock_min_jump_hz"),
-               nonnegative=("mu0", "mub", "relock_edge_hz", "relock_hold_s", "relock_freeze_s"), integers=(("harmonics", 1, 5),))
+        check_option_fields("wflc", self,
+                            positive=("initial_frequency_hz", "power_window_s", "mu1", "relock_window_s",
+                                      "relock_min_jump_hz"),
+                            nonnegative=("mu0", "mub", "relock_edge_hz", "relock_hold_s", "relock_freeze_s"),
+                            integers=(("harmonics", 1, 5),))
 
 
 @dataclass(frozen=True)
@@ -149,7 +151,7 @@ class BMFLCOptions:
         _check_front("bmflc", self)
         _check_band("bmflc", self)
         check_option_fields("bmflc", self, positive=("spacing_hz", "mu", "frequency_window_hz"),
-               nonnegative=("amplitude_smoothing_s",))
+                            nonnegative=("amplitude_smoothing_s",))
 
 
 # ----------------------------------------------------------------------------------------------------

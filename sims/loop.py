@@ -372,6 +372,17 @@ class Recording:
 # The loop
 
 
+def _finish(rec: Recording, refs: ReferenceTable, plant, progress) -> None:
+    """After a loop: the last progress call, tick times made exact (data.time accumulates rounding,
+    ~1e-13 s; the largest drift is kept in `plant_time_error_s`) and the plant's instability flag."""
+    n = len(refs.times_s)
+    if progress is not None:
+        progress(n, n)
+    rec.plant_time_error_s = float(np.max(np.abs(rec.time_s - refs.times_s))) if n else 0.0
+    rec.time_s[:] = refs.times_s
+    rec.unstable = plant.unstable()
+
+
 def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, vent: bool = False,
              load_commands: np.ndarray | None = None,
              progress: Callable[[int, int], None] | None = None, sampler=None, faults=None) -> Recording:
@@ -415,11 +426,7 @@ def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, ve
             guard(times[k] + dt_tick)
         if progress is not None and k % every == 0:
             progress(k, n)
-    if progress is not None:
-        progress(n, n)
-    rec.plant_time_error_s = float(np.max(np.abs(rec.time_s - refs.times_s))) if n else 0.0
-    rec.time_s[:] = refs.times_s  # the exact tick times (data.time accumulates rounding, ~1e-13 s)
-    rec.unstable = plant.unstable()
+    _finish(rec, refs, plant, progress)
     return rec
 
 
@@ -771,11 +778,7 @@ def run_tremor_loop(plant: ForearmPlant, controller, sensors, estimator, suppres
             guard(times[k] + dt_tick)
         if progress is not None and k % every == 0:
             progress(k, n)
-    if progress is not None:
-        progress(n, n)
-    rec.plant_time_error_s = float(np.max(np.abs(rec.time_s - refs.times_s))) if n else 0.0
-    rec.time_s[:] = refs.times_s
-    rec.unstable = plant.unstable()
+    _finish(rec, refs, plant, progress)
     return rec, (wrist_meas, est_x, est_f, est_a)
 
 
