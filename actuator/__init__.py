@@ -9,6 +9,7 @@ neither mujoco nor numba. See docs/pneumatic.md for the model.
 
 from orthosim.actuator.params import (
     CONFIG_KEYS,
+    INTEGRATION_KEYS,
     PLUGIN_NAME,
     Cylinder,
     Gas,
@@ -16,6 +17,7 @@ from orthosim.actuator.params import (
     Supply,
     Thermo,
     Valve,
+    model_config,
 )
 
 _MODEL_NAMES = (
@@ -25,8 +27,8 @@ _MODEL_NAMES = (
     "valve_mass_flow",
 )
 
-__all__ = ["CONFIG_KEYS", "PLUGIN_NAME", "Cylinder", "Gas", "PneumaticParams", "Supply", "Thermo", "Valve",
-           *_MODEL_NAMES]
+__all__ = ["CONFIG_KEYS", "INTEGRATION_KEYS", "PLUGIN_NAME", "Cylinder", "Gas", "PneumaticParams", "Supply", "Thermo", "Valve",
+           "model_config", *_MODEL_NAMES]
 
 
 def __getattr__(name: str):

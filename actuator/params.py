@@ -192,6 +192,10 @@ CONFIG_KEYS = ("bore", "rod", "stroke", "dead_volume_a", "dead_volume_b", "suppl
                "atm_pressure", "temperature", "gas_constant", "gamma", "alpha_in", "alpha_out",
                "alpha_volume", "discharge_coeff", "critical_ratio", "valve_tau", "valve_area")
 
+#: Config keys after CONFIG_KEYS that choose how the plugin integrates act (docs/pneumatic.md,
+#: "Integrator and timestep"): not parameters of the physics, so not part of PneumaticParams.
+INTEGRATION_KEYS = ("act_integrator", "act_substeps", "act_tolerance")
+
 _KEY_CONCERN = {f.name: name for name, cls in _CONCERNS.items() for f in dataclasses.fields(cls)}
 assert set(_KEY_CONCERN) == set(CONFIG_KEYS)
 
@@ -231,6 +235,8 @@ class PneumaticParams:
         """Parse MJCF config strings; missing or empty keys take their defaults."""
         values: dict[str, object] = {}
         for key, text in config.items():
+            if key in INTEGRATION_KEYS:
+                continue
             if key not in _KEY_CONCERN:
                 values[key] = text  # reported by with_values
                 continue
@@ -254,10 +260,7 @@ class PneumaticParams:
     @classmethod
     def from_model(cls, model, instance: int = 0) -> "PneumaticParams":
         """Read the config of plugin instance `instance` of a compiled `mujoco.MjModel`."""
-        if not 0 <= instance < model.nplugin:
-            raise ValueError(f"plugin instance {instance} out of range [0, {model.nplugin})")
-        raw = bytes(model.plugin_attr[model.plugin_attradr[instance]:]).split(b"\0")
-        return cls.from_config({k: v.decode() for k, v in zip(CONFIG_KEYS, raw)})
+        return cls.from_config(model_config(model, instance))
 
     @classmethod
     def from_spec(cls, spec, instance: str | None = None) -> "PneumaticParams":
@@ -268,6 +271,15 @@ class PneumaticParams:
         """Write every key of this parameter set into an instance's config in a `mujoco.MjSpec`."""
         plugin = _spec_plugin(spec, instance)
         plugin.config = {**plugin.config, **self.to_config()}
+
+
+def model_config(model, instance: int = 0) -> dict[str, str]:
+    """Every config key (CONFIG_KEYS, then INTEGRATION_KEYS) of plugin instance `instance` of a compiled
+    `mujoco.MjModel` as its text ('' where the model left it to the default)."""
+    if not 0 <= instance < model.nplugin:
+        raise ValueError(f"plugin instance {instance} out of range [0, {model.nplugin})")
+    raw = bytes(model.plugin_attr[model.plugin_attradr[instance]:]).split(b"\0")
+    return {k: v.decode() for k, v in zip(CONFIG_KEYS + INTEGRATION_KEYS, raw)}
 
 
 def _spec_plugin(spec, instance: str | None):

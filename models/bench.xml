@@ -6,12 +6,16 @@
 <mujoco model="orthosim bench">
   <compiler angle="radian" autolimits="true"/>
 
-  <option timestep="1.25e-4" integrator="RK4"/>
+  <!-- One step per 2 kHz control tick; the plugin integrates the stiff chamber states itself (ROS2
+       sub-steps, act_integrator below): docs/pneumatic.md, "Integrator and timestep". -->
+  <option timestep="5e-4" integrator="implicitfast"/>
 
   <extension>
     <plugin plugin="orthosim.pneumatic">
       <!-- Every key of docs/pneumatic.md may be set here; omitted keys take their defaults. -->
-      <instance name="cylinder"/>
+      <instance name="cylinder">
+        <config key="act_integrator" value="rosenbrock"/>
+      </instance>
     </plugin>
   </extension>
 

@@ -14,14 +14,17 @@
 <mujoco model="orthosim forearm orthosis">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- Gravity on (MuJoCo's default 0 0 -9.81). Timestep and integrator as the bench: 4 steps per 2 kHz
-       control tick (docs/pneumatic.md, "Integrator and timestep"). -->
-  <option timestep="1.25e-4" integrator="RK4"/>
+  <!-- Gravity on (MuJoCo's default 0 0 -9.81). Timestep, integrator and the plugin's own integration of
+       the chambers as the bench: one step per 2 kHz control tick (docs/pneumatic.md, "Integrator and
+       timestep"). -->
+  <option timestep="5e-4" integrator="implicitfast"/>
 
   <extension>
     <plugin plugin="orthosim.pneumatic">
       <!-- Every key of docs/pneumatic.md may be set here; omitted keys take their defaults. -->
-      <instance name="cylinder"/>
+      <instance name="cylinder">
+        <config key="act_integrator" value="rosenbrock"/>
+      </instance>
     </plugin>
   </extension>
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -20,6 +21,10 @@ import numpy as np
 STROKE_M = 50.8e-3
 #: Tendon length at qpos = 0 (m): the piston starts at mid-stroke.
 MID_LENGTH_M = 0.1
+#: The bench model (its integration settings are the project's defaults).
+BENCH_XML = Path(__file__).resolve().parents[1] / "models" / "bench.xml"
+#: mjtIntegrator names → MJCF `integrator` values.
+_MJCF_INTEGRATOR = {"EULER": "Euler", "RK4": "RK4", "IMPLICIT": "implicit", "IMPLICITFAST": "implicitfast"}
 
 
 def pneumatic_mjcf(
@@ -176,12 +181,32 @@ def reference_pressures(params=None) -> np.ndarray:
     return out
 
 
-def mujoco_pressures(integrator: int, timestep: float) -> np.ndarray:
-    """The same trajectory integrated by MuJoCo (`mjtIntegrator` value) on the gliding rig:
-    absolute pressures (n, 2) at the end of each tick."""
+def bench_model(**config: object) -> mujoco.MjModel:
+    """models/bench.xml compiled with some plugin config keys replaced (e.g. act_integrator="mujoco")."""
+    spec = mujoco.MjSpec.from_file(str(BENCH_XML))
+    (plugin,) = [p for p in spec.plugins if p.plugin_name == "orthosim.pneumatic"]
+    plugin.config = {**plugin.config, **{k: str(v) for k, v in config.items()}}
+    return spec.compile()
+
+
+def bench_integration() -> dict:
+    """How models/bench.xml integrates: `timestep`, `integrator` (a name for `rig`) and `config` (the
+    plugin's INTEGRATION_KEYS as the bench sets them), as keyword arguments for `rig`/`rig_xml`."""
     from orthosim import actuator as pn
 
-    model, data = rig("gliding")
+    bench = mujoco.MjModel.from_xml_path(str(BENCH_XML))
+    config = {k: v for k, v in pn.model_config(bench).items() if k in pn.INTEGRATION_KEYS and v}
+    name = mujoco.mjtIntegrator(bench.opt.integrator).name.removeprefix("mjINT_")
+    return {"timestep": float(bench.opt.timestep), "integrator": _MJCF_INTEGRATOR[name], "config": config}
+
+
+def mujoco_pressures(integrator: int, timestep: float, config=None) -> np.ndarray:
+    """The same trajectory integrated by MuJoCo (`mjtIntegrator` value) on the gliding rig, with the
+    plugin's `config` keys: absolute pressures (n, 2) at the end of each tick."""
+    from orthosim import actuator as pn
+
+    name = mujoco.mjtIntegrator(int(integrator)).name.removeprefix("mjINT_")
+    model, data = rig("gliding", config=config, integrator=_MJCF_INTEGRATOR[name])
     model.opt.integrator = int(integrator)
     model.opt.timestep = timestep
     nstep = int(round(CONTROL_DT_S / timestep))

@@ -56,8 +56,10 @@ def test_huge_timestep_blows_up_with_the_time_and_quantity_named_and_no_files(tm
     assert isinstance(e, RunError)
     assert "simulation diverged at t = " in str(e) and e.quantity in str(e)
     assert -s.settle_s <= e.time_s <= s.duration_s
-    # the pressure leaves its bounds first, at a check before MuJoCo's bad-qacc reset
-    assert e.quantity.startswith("chamber") or "mjWARN_BADQACC" in e.quantity
+    # a guarded quantity leaves its bounds at a check before MuJoCo's bad-qacc reset (with the plugin's
+    # L-stable chamber integration it is the stiff load servo's joint, not a pressure)
+    assert (e.quantity.startswith("chamber") or e.quantity.startswith("qvel of joint")
+            or "mjWARN_BADQACC" in e.quantity)
     assert files(tmp_path / "out") == []
 
 

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from rigs import mujoco_pressures, reference_pressures
+from rigs import bench_integration, mujoco_pressures, reference_pressures
 
 from orthosim import actuator as pn
 
@@ -16,7 +16,7 @@ def test_default_integrator_and_timestep_meet_the_pressure_accuracy_target():
     integrator = mujoco.mjtIntegrator(bench.opt.integrator)
     params = pn.PneumaticParams.from_model(bench)
     ref = reference_pressures(params)
-    got = mujoco_pressures(integrator, bench.opt.timestep)
+    got = mujoco_pressures(integrator, bench.opt.timestep, bench_integration()["config"])
     gauge_supply = params.supply.supply_pressure - params.supply.atm_pressure
     swing = ref.max(axis=0) - ref.min(axis=0)
     assert np.all(swing > 0.3 * gauge_supply), "the trajectory must exercise the pressure range"

@@ -70,7 +70,7 @@ def test_zero_order_hold_and_n_steps_per_tick():
     s = short(duration=0.02, settle=0.0)
     model = build_model(s)
     n = steps_per_tick(model, s.control_rate_hz)
-    assert n >= 2 and n * model.opt.timestep == pytest.approx(1 / s.control_rate_hz, rel=1e-12)
+    assert n >= 1 and n * model.opt.timestep == pytest.approx(1 / s.control_rate_hz, rel=1e-12)
     rng = np.random.default_rng(0)
     commands = rng.uniform(-0.8, 0.8, size=(200, 2))
     r = run_scenario(s, controller=ConstantController(pattern=lambda k: commands[k]),
@@ -82,8 +82,8 @@ def test_zero_order_hold_and_n_steps_per_tick():
     assert np.allclose(u, commands[: len(u)])
     predicted = u[:-1] + (z[:-1] - u[:-1]) * math.exp(-dt / tau)
     assert np.max(np.abs(z[1:] - predicted)) < 1e-6
-    # with one physics step per tick instead of five the same check must fail (the test can fail)
-    wrong = u[:-1] + (z[:-1] - u[:-1]) * math.exp(-dt / n / tau)
+    # a hold of half the tick must fail the same check (the test can fail)
+    wrong = u[:-1] + (z[:-1] - u[:-1]) * math.exp(-dt / 2 / tau)
     assert np.max(np.abs(z[1:] - wrong)) > 1e-2
 
 

@@ -5,6 +5,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from rigs import bench_model
 from mujoco import batch, rollout
 
 BENCH = Path(__file__).resolve().parents[1] / "models" / "bench.xml"
@@ -67,9 +68,10 @@ def test_batch_with_two_threads_is_identical_to_a_serial_loop():
 
 @pytest.mark.parametrize("integrator", [mujoco.mjtIntegrator.mjINT_EULER,
                                         mujoco.mjtIntegrator.mjINT_IMPLICITFAST])
-def test_transition_fd_works_and_sees_the_pneumatics(integrator):
-    """mjd_transitionFD supports every integrator but RK4 (MuJoCo's limit), so the bench is switched."""
-    model = mujoco.MjModel.from_xml_path(str(BENCH))
+@pytest.mark.parametrize("act_integrator", ["mujoco", "rosenbrock"])
+def test_transition_fd_works_and_sees_the_pneumatics(integrator, act_integrator):
+    """mjd_transitionFD supports every integrator but RK4 (MuJoCo's limit), both act_integrator modes."""
+    model = bench_model(act_integrator=act_integrator)
     model.opt.integrator = integrator
     data = mujoco.MjData(model)
     data.act[:] = [2.0e5, 0.3, 0.0, 1.5e5, -0.2, 0.0]
@@ -81,9 +83,11 @@ def test_transition_fd_works_and_sees_the_pneumatics(integrator):
     mujoco.mjd_transitionFD(model, data, 1e-6, True, a, b, None, None)
     assert np.all(np.isfinite(a)) and np.all(np.isfinite(b))
     na0 = 2 * model.nv
-    # the spool responds to its own command: one explicit step of eq. 12 gives ∂z⁺/∂u = h/τ
+    # the spool responds to its own command: one explicit step of eq. 12 gives ∂z⁺/∂u = h/τ; the
+    # plugin's own integration takes eq. 12's exact solution, 1 − exp(−h/τ)
     h, tau = model.opt.timestep, 1.5e-3
-    np.testing.assert_allclose(b[na0 + 1, 0], h / tau, rtol=1e-6)
-    np.testing.assert_allclose(b[na0 + 4, 1], h / tau, rtol=1e-6)
+    expected = h / tau if act_integrator == "mujoco" else 1 - np.exp(-h / tau)
+    np.testing.assert_allclose(b[na0 + 1, 0], expected, rtol=1e-6)
+    np.testing.assert_allclose(b[na0 + 4, 1], expected, rtol=1e-6)
     # the pressure of chamber a pushes the piston: ∂v⁺/∂p_a > 0, and chamber b pulls
     assert a[model.nv, na0 + 0] > 0 and a[model.nv, na0 + 3] < 0

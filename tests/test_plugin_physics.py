@@ -5,7 +5,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from rigs import chamber_state, piston_position, rig
+from rigs import bench_integration, chamber_state, piston_position, rig
 
 from orthosim import actuator as pn
 
@@ -32,9 +32,7 @@ def test_blocked_piston_with_supply_open_rises_to_supply_pressure_and_stops(xp_m
     """At −0.0254 m chamber a is its dead volume alone: the stiffest the pressure ODE gets (its
     eigenvalue near equal pressures is ≈ 1.9e4 1/s with the valve wide open), integrated at the bench's
     default integrator and timestep."""
-    bench = mujoco.MjModel.from_xml_path(str(BENCH))
-    model, data = rig("blocked", xp_m=xp_m, timestep=bench.opt.timestep)
-    model.opt.integrator = bench.opt.integrator
+    model, data = rig("blocked", xp_m=xp_m, **bench_integration())
     data.ctrl[:] = [1.0, -1.0]  # a: supply open; b: vented
     nstep = int(round(2.5e-3 / model.opt.timestep))
     history = []

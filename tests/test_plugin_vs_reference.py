@@ -1,14 +1,15 @@
 """The C plugin's act_dot and actuator_force equal the Python reference on thousands of random states."""
 
-from pathlib import Path
-
 import mujoco
 import numpy as np
 import pytest
+from rigs import bench_model
 
 from orthosim import actuator as pn
 
-BENCH = Path(__file__).resolve().parents[1] / "models" / "bench.xml"
+# act_dot as the rates of eq. 1 and 12: the bench in the plugin's rate mode (its default
+# act_integrator="rosenbrock" reports the step's mean rate instead: tests/test_plugin_rosenbrock.py)
+RATE_MODE = {"act_integrator": "mujoco"}
 
 
 def _random_states(model, data, rng, n):
@@ -49,7 +50,7 @@ def _pressure_rate_scale(params, act, xp, xp_dot):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_act_dot_and_force_equal_the_reference(seed):
-    model = mujoco.MjModel.from_xml_path(str(BENCH))
+    model = bench_model(**RATE_MODE)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(seed)
     n = 0
@@ -68,7 +69,7 @@ def test_act_dot_and_force_equal_the_reference(seed):
 
 def test_random_states_cover_every_regime():
     """The sample above reaches every branch: both ports, both directions, sonic, subsonic, the band."""
-    model = mujoco.MjModel.from_xml_path(str(BENCH))
+    model = bench_model(**RATE_MODE)
     data = mujoco.MjData(model)
     seen = set()
     for act, xp, _, _, params in _random_states(model, data, np.random.default_rng(0), 2500):
@@ -97,7 +98,7 @@ def test_random_states_cover_every_regime():
 def test_act_dot_with_the_fault_inputs_equals_the_reference(seed):
     """dynprm[1] (leak area to the atmosphere) and dynprm[2] (supply pressure change) nonzero, including a
     vented chamber, a supply at or below atmosphere, and negative/NaN areas (= no leak)."""
-    model = mujoco.MjModel.from_xml_path(str(BENCH))
+    model = bench_model(**RATE_MODE)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(100 + seed)
     n = 0
@@ -126,7 +127,7 @@ def test_act_dot_with_the_fault_inputs_equals_the_reference(seed):
 
 
 def test_fault_inputs_at_zero_change_nothing_and_a_vent_drains_the_chamber():
-    model = mujoco.MjModel.from_xml_path(str(BENCH))
+    model = bench_model(**RATE_MODE)
     data = mujoco.MjData(model)
     params = pn.PneumaticParams.from_model(model)
     assert np.all(model.actuator_dynprm[:2, 1:3] == 0)  # MJCF default: dynprm = 1 0 0 …; slot 0 unused

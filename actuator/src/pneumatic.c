@@ -44,11 +44,14 @@ static const char kDischargeCoeff[] = "discharge_coeff";
 static const char kCriticalRatio[] = "critical_ratio";
 static const char kValveTau[] = "valve_tau";
 static const char kValveArea[] = "valve_area";
+static const char kActIntegrator[] = "act_integrator";
+static const char kActSubsteps[] = "act_substeps";
+static const char kActTolerance[] = "act_tolerance";
 
 static const char* const kAttributes[] = {
   kBore, kRod, kStroke, kDeadVolumeA, kDeadVolumeB, kSupplyPressure, kAtmPressure, kTemperature,
   kGasConstant, kGamma, kAlphaIn, kAlphaOut, kAlphaVolume, kDischargeCoeff, kCriticalRatio,
-  kValveTau, kValveArea,
+  kValveTau, kValveArea, kActIntegrator, kActSubsteps, kActTolerance,
 };
 #define NATTRIBUTE ((int)(sizeof(kAttributes) / sizeof(kAttributes[0])))
 
@@ -60,6 +63,11 @@ static const double kDefaultValveArea[NVALVE_AREA] = {0, 0, 5.94e-6, -4.26e-6, 3
 
 /* upper end of the subsonic branch; above it the flow function is the regularised band */
 static const double kBandRatio = 0.99;
+
+/* act_substeps: default and upper bound (also the finest sub-step, h / 1000); act_tolerance default (Pa) */
+static const double kDefaultActSubsteps = 2;
+static const int kMaxActSubsteps = 1000;
+static const double kDefaultActTolerance = 10;
 
 /* relative tolerance of the tendon range width against the stroke */
 static const double kStrokeRelTol = 1e-9;
@@ -76,6 +84,9 @@ typedef struct {
   double alpha_in, alpha_out, alpha_volume;
   double discharge_coeff, critical_ratio, valve_tau_s;
   double valve_area[NVALVE_AREA];
+  int rosenbrock;                                /* act_integrator: 0 = mujoco, 1 = rosenbrock */
+  int act_substeps;                              /* ROS2 sub-steps per MuJoCo step, at least */
+  double act_tolerance_pa;                       /* ROS2 local pressure error per sub-step, at most */
 
   /* derived from the configuration */
   double area_a_m2, area_rod_m2, area_b_m2;      /* Aa, Ar, Ab */
@@ -108,22 +119,19 @@ static double psi_slope(const Pneumatic* c, double r) {
   return pow(r, c->inv_gamma - 1) * (s / c->gamma - c->k_exp * rk / (2 * s));
 }
 
-/* eq. 14 with the regularised band: phi(r), r = Pd/Pu in [0, 1] */
-static double phi(const Pneumatic* c, double r) {
+/* eq. 14 with the regularised band: phi(r), r = Pd/Pu in [0, 1]; *slope (if not NULL) = phi'(r) */
+static double phi(const Pneumatic* c, double r, double* slope) {
   if (r <= c->critical_ratio) {
+    if (slope) *slope = 0;
     return c->phi_sonic;                         /* sonic, eq. 14 first branch */
   }
   if (r <= kBandRatio) {
+    if (slope) *slope = psi_slope(c, r);
     return psi(c, r);                            /* subsonic, eq. 14 second branch */
   }
   double delta = 1 - r;                          /* regularised band */
+  if (slope) *slope = -(c->band_a + 2 * c->band_b * delta);
   return c->band_a * delta + c->band_b * delta * delta;
-}
-
-/* eq. 14: mu(Pu, Pd) = K Pu phi(Pd/Pu), Pd clipped at 0; Pu > 0 at every call site */
-static double mass_flow_parameter(const Pneumatic* c, double pu_pa, double pd_pa) {
-  double r = fmax(pd_pa, 0) / pu_pa;
-  return c->flow_coeff * pu_pa * phi(c, r);
 }
 
 /* eq. 15: unsigned valve area F(s) = (a + b s + c s^2 + d s^3 + f s^4) (1 - tanh(g s + h)) / 2 */
@@ -141,44 +149,150 @@ static double valve_area(const Pneumatic* c, double z) {
   return sign * unsigned_valve_area(c->valve_area, fmin(fabs(z), 1));
 }
 
-/* eq. 13 through an opening of area A (m^2) between the chamber at absolute pressure P and a port at
- * absolute pressure port_pa (> 0): mass flow into the chamber (kg/s), following the pressure difference */
-static double orifice_mass_flow(const Pneumatic* c, double area_m2, double pressure_pa, double port_pa) {
+/* eq. 13-14 through an opening of area A (m^2) between the chamber at absolute pressure P and a port at
+ * absolute pressure port_pa (> 0): mass flow into the chamber (kg/s), following the pressure difference.
+ * *dmdot_dp (if not NULL) = its derivative with respect to P (kg/(s Pa)), <= 0. */
+static double orifice_mass_flow(const Pneumatic* c, double area_m2, double pressure_pa, double port_pa,
+                                double* dmdot_dp) {
   double p_plus_pa = fmax(pressure_pa, 0);      /* P+ = max(P, 0) */
-  if (port_pa >= p_plus_pa) {
-    return area_m2 * mass_flow_parameter(c, port_pa, p_plus_pa);      /* into the chamber */
+  double ka = area_m2 * c->flow_coeff;
+  double slope;
+  if (port_pa >= p_plus_pa) {                   /* into the chamber: A K Pport phi(P+/Pport) */
+    double r = p_plus_pa / port_pa;
+    double mdot_kg_s = ka * port_pa * phi(c, r, dmdot_dp ? &slope : NULL);
+    if (dmdot_dp) *dmdot_dp = pressure_pa > 0 ? ka * slope : 0;
+    return mdot_kg_s;
   }
-  return -(area_m2 * mass_flow_parameter(c, p_plus_pa, port_pa));     /* out of the chamber */
+  double r = port_pa / p_plus_pa;               /* out of the chamber: -A K P+ phi(Pport/P+) */
+  double value = phi(c, r, dmdot_dp ? &slope : NULL);
+  if (dmdot_dp) *dmdot_dp = -ka * (value - r * slope);
+  return -(ka * p_plus_pa * value);
 }
 
 /* eq. 13: mass flow into the chamber (kg/s) through a valve at spool position z, with the chamber at
  * absolute pressure P; the port is the supply (at supply_pa) for z > 0 and the exhaust (atmosphere)
- * for z < 0 */
-static double valve_mass_flow(const Pneumatic* c, double z, double pressure_pa, double supply_pa) {
+ * for z < 0. *dmdot_dp as for orifice_mass_flow. */
+static double valve_mass_flow(const Pneumatic* c, double z, double pressure_pa, double supply_pa,
+                              double* dmdot_dp) {
   if (z == 0) {
+    if (dmdot_dp) *dmdot_dp = 0;
     return 0;
   }
   double area_m2 = fabs(valve_area(c, z));
-  return orifice_mass_flow(c, area_m2, pressure_pa, z > 0 ? supply_pa : c->atm_pressure_pa);
+  return orifice_mass_flow(c, area_m2, pressure_pa, z > 0 ? supply_pa : c->atm_pressure_pa,
+                           dmdot_dp);
 }
 
-/* eq. 1 with separate exponents: dP/dt (Pa/s) */
-static double pressure_rate(const Pneumatic* c, double pressure_pa, double mdot_kg_s,
-                            double volume_m3, double volume_rate_m3_s) {
-  double p_plus_pa = fmax(pressure_pa, 0);
-  return c->rt / volume_m3 * (c->alpha_in * fmax(mdot_kg_s, 0) - c->alpha_out * fmax(-mdot_kg_s, 0))
-         - c->alpha_volume * (p_plus_pa / volume_m3) * volume_rate_m3_s;
-}
-
-/* eq. 12: dz/dt = (u - z) / tau_v, u clipped to ctrlrange (when ctrllimited) and to [-1, 1] */
-static double spool_rate(const Pneumatic* c, const mjModel* m, const mjData* d, int actuator,
-                         double z) {
-  double u = d->ctrl[actuator];
-  if (m->actuator_ctrllimited[actuator]) {
-    u = fmin(fmax(u, m->actuator_ctrlrange[2 * actuator]), m->actuator_ctrlrange[2 * actuator + 1]);
+/* eq. 2-3: volume (m^3) and volume rate (m^3/s) of chamber j (0 = a, 1 = b) with the piston at xp moving
+ * at xp_dot; the position is clipped to the stroke and its rate is 0 while pressed into an end-stop */
+static void chamber_volume(const Pneumatic* c, int j, double xp_m, double xp_dot_m_s, double* volume_m3,
+                           double* volume_rate_m3_s) {
+  double half_l = c->half_stroke_m;
+  double x_hat_m = fmin(fmax(xp_m, -half_l), half_l);
+  double x_dot_m_s = xp_dot_m_s;
+  if ((xp_m >= half_l && xp_dot_m_s > 0) || (xp_m <= -half_l && xp_dot_m_s < 0)) {
+    x_dot_m_s = 0;
   }
-  u = fmin(fmax(u, -1.0), 1.0);
-  return (u - z) / c->valve_tau_s;
+  if (j == 0) {
+    *volume_m3 = c->dead_volume_a_m3 + c->area_a_m2 * (half_l + x_hat_m);
+    *volume_rate_m3_s = c->area_a_m2 * x_dot_m_s;
+  } else {
+    *volume_m3 = c->dead_volume_b_m3 + c->area_b_m2 * (half_l - x_hat_m);
+    *volume_rate_m3_s = -(c->area_b_m2 * x_dot_m_s);
+  }
+}
+
+/* what a chamber's rates depend on besides its state and volume; constant over a MuJoCo step */
+typedef struct {
+  double u;                  /* valve command, clipped to ctrlrange and [-1, 1] */
+  double supply_pa;          /* this chamber's supply port pressure (absolute) */
+  double leak_m2;            /* leak area to the atmosphere; 0 = none */
+} ChamberInput;
+
+/* the rates of a chamber's act y = (gauge p, z, supply air): f[0] = dp/dt (eq. 1 with separate
+ * exponents, eq. 13-15 flow), f[1] = dz/dt (eq. 12), f[2] = supply draw (kg/s). *dpdot_dp (if not NULL)
+ * = d f[0] / dp at fixed z and volume (1/s). */
+static void chamber_rates(const Pneumatic* c, const ChamberInput* in, double volume_m3,
+                          double volume_rate_m3_s, const double* y, double* f, double* dpdot_dp) {
+  double pressure_pa = y[0] + c->atm_pressure_pa;                   /* absolute */
+  double z = y[1];
+  double dvalve = 0, dleak = 0;
+  double *dvalve_p = dpdot_dp ? &dvalve : NULL, *dleak_p = dpdot_dp ? &dleak : NULL;
+  double mdot_valve_kg_s = valve_mass_flow(c, z, pressure_pa, in->supply_pa, dvalve_p);
+  double mdot_kg_s = mdot_valve_kg_s;
+  if (in->leak_m2 > 0) {
+    mdot_kg_s += orifice_mass_flow(c, in->leak_m2, pressure_pa, c->atm_pressure_pa, dleak_p);
+  }
+  double p_plus_pa = fmax(pressure_pa, 0);
+  double alpha = mdot_kg_s >= 0 ? c->alpha_in : c->alpha_out;
+  f[0] = c->rt / volume_m3 * alpha * mdot_kg_s
+         - c->alpha_volume * (p_plus_pa / volume_m3) * volume_rate_m3_s;    /* eq. 1 */
+  f[1] = (in->u - z) / c->valve_tau_s;                                      /* eq. 12 */
+  f[2] = z > 0 ? mdot_valve_kg_s : 0;                                       /* supply draw */
+  if (dpdot_dp) {
+    *dpdot_dp = c->rt / volume_m3 * alpha * (dvalve + dleak)
+                - (pressure_pa > 0 ? c->alpha_volume * volume_rate_m3_s / volume_m3 : 0);
+  }
+}
+
+/* one sub-step of s seconds from time t of the step. The spool (eq. 12, linear with the command held)
+ * takes its exact solution z(t) = u + (z0 - u) exp(-t/tau); the pressure takes Verwer's ROS2, the
+ * 2nd-order L-stable Rosenbrock W-method (gamma = 1 + 1/sqrt(2)) with z(t) as a known input:
+ *   w k1 = f(t, p),   w k2 = f(t + s, p + s k1) - 2 k1,   p_new = p + s (3/2 k1 + 1/2 k2),
+ * w = 1 - gamma s dp'/dp: exact in the stiff entry (eigenvalue up to ~2e4 1/s at the dead volume),
+ * capped so that w >= 1; a W-method's order does not depend on w, and the explicit time dependence
+ * (z(t), the volume) stays out of it. The supply air is the trapezoid of the same stages. The piston
+ * moves at its step-start velocity (xp(t) = xp + xp_dot t). Returns the pressure's local error estimate
+ * (Pa): the difference to the embedded first-order solution p + s k1. */
+static double ros2_substep(const Pneumatic* c, const ChamberInput* in, int j, double xp_m,
+                           double xp_dot_m_s, double t_s, double s, const double* y, double* y_new) {
+  static const double kGamma = 1.7071067811865475;
+  double volume_m3, volume_rate_m3_s, f1[3], f2[3], dpdot_dp, y2[3];
+  chamber_volume(c, j, xp_m + xp_dot_m_s * t_s, xp_dot_m_s, &volume_m3, &volume_rate_m3_s);
+  chamber_rates(c, in, volume_m3, volume_rate_m3_s, y, f1, &dpdot_dp);
+  double w = 1 - kGamma * s * fmin(dpdot_dp, 0);
+  double k1 = f1[0] / w;
+  y2[0] = y[0] + s * k1;
+  y2[1] = in->u + (y[1] - in->u) * exp(-s / c->valve_tau_s);        /* eq. 12, exact */
+  y2[2] = y[2];
+  chamber_volume(c, j, xp_m + xp_dot_m_s * (t_s + s), xp_dot_m_s, &volume_m3, &volume_rate_m3_s);
+  chamber_rates(c, in, volume_m3, volume_rate_m3_s, y2, f2, NULL);
+  double k2 = (f2[0] - 2 * k1) / w;
+  y_new[0] = y[0] + s * (1.5 * k1 + 0.5 * k2);
+  y_new[1] = y2[1];
+  y_new[2] = y[2] + 0.5 * s * (f1[2] + f2[2]);
+  return fabs(0.5 * s * (k1 + k2));
+}
+
+/* act_integrator = rosenbrock: advance one chamber's act y over a MuJoCo step of h seconds in ROS2
+ * sub-steps of at most h / act_substeps, each accepted only if its local pressure error estimate is
+ * within act_tolerance (else it is retried shorter), so that fast transients (a fill from sonic flow
+ * into the stiff band) cannot step across the equilibrium. Deterministic in the step's inputs. */
+static void chamber_step(const Pneumatic* c, const ChamberInput* in, int j, double xp_m,
+                         double xp_dot_m_s, double h_s, double* y) {
+  double s_max = h_s / c->act_substeps;
+  double s_min = h_s / kMaxActSubsteps;
+  double s = s_max, t = 0;
+  while (t < h_s * (1 - 1e-12)) {
+    s = fmin(s, h_s - t);
+    double y_new[3];
+    double err = ros2_substep(c, in, j, xp_m, xp_dot_m_s, t, s, y, y_new);
+    if (err <= c->act_tolerance_pa || s <= s_min) {
+      memcpy(y, y_new, sizeof(y_new));
+      t += s;
+      /* next sub-step: grow towards s_max (error ~ s^2) */
+      double grow = err > 0 ? 0.9 * sqrt(c->act_tolerance_pa / err) : 2;
+      s = fmin(s_max, s * fmin(2, fmax(grow, 1)));
+    } else {
+      s = fmax(s_min, s * fmax(0.2, 0.9 * sqrt(c->act_tolerance_pa / err)));
+    }
+  }
+}
+
+/* act_integrator = rosenbrock needs an integrator that advances act by one Euler update per step */
+static int is_single_stage(int integrator) {
+  return integrator == mjINT_EULER || integrator == mjINT_IMPLICIT ||
+         integrator == mjINT_IMPLICITFAST;
 }
 
 /* ---------------------------------------------------------------------------------------------- */
@@ -221,6 +335,19 @@ static int parse_numbers(const char* s, double* out, int n) {
     p = end;
   }
   return is_blank(p);
+}
+
+/* s is one word surrounded by optional whitespace, shorter than n: copy it to out and return 1 */
+static int one_word(const char* s, char* out, size_t n) {
+  while (*s && isspace((unsigned char)*s)) s++;
+  size_t len = 0;
+  while (s[len] && !isspace((unsigned char)s[len])) len++;
+  if (len == 0 || len >= n || !is_blank(s + len)) {
+    return 0;
+  }
+  memcpy(out, s, len);
+  out[len] = '\0';
+  return 1;
 }
 
 /* one scalar key: returns 1 on success; on failure issues the warning and returns 0 */
@@ -344,6 +471,47 @@ static int read_config(const mjModel* m, int instance, Pneumatic* c) {
                   kValveArea, va ? va : "", area_m2, s);
       return 0;
     }
+  }
+
+  /* how act is integrated: by MuJoCo from the rates (default), or by the plugin (ROS2 sub-steps) */
+  const char* integ = mj_getPluginConfig(m, instance, kActIntegrator);
+  char integ_word[16];
+  if (is_blank(integ) || (one_word(integ, integ_word, sizeof(integ_word)) &&
+                          strcmp(integ_word, "mujoco") == 0)) {
+    c->rosenbrock = 0;
+  } else if (one_word(integ, integ_word, sizeof(integ_word)) &&
+             strcmp(integ_word, "rosenbrock") == 0) {
+    c->rosenbrock = 1;
+  } else {
+    mju_warning(PLUGIN_NAME ": config '%s' = '%.80s': expected 'mujoco' (MuJoCo's integrator "
+                "integrates the rates) or 'rosenbrock' (the plugin integrates each step)",
+                kActIntegrator, integ);
+    return 0;
+  }
+  double substeps;
+  if (!read_number(m, instance, kActSubsteps, kDefaultActSubsteps, &substeps)) {
+    return 0;
+  }
+  if (!(substeps >= 1 && substeps <= kMaxActSubsteps && substeps == floor(substeps))) {
+    char expected[64];
+    snprintf(expected, sizeof(expected), "an integer in [1, %d]", kMaxActSubsteps);
+    return fail_range(m, instance, kActSubsteps, substeps, expected);
+  }
+  c->act_substeps = (int)substeps;
+  if (!read_number(m, instance, kActTolerance, kDefaultActTolerance, &c->act_tolerance_pa)) {
+    return 0;
+  }
+  if (!(c->act_tolerance_pa > 0)) {
+    return fail_range(m, instance, kActTolerance, c->act_tolerance_pa, "> 0 (Pa)");
+  }
+  if (c->rosenbrock && !is_single_stage(m->opt.integrator)) {
+    static const char* const names[] = {"Euler", "RK4", "implicit", "implicitfast", "discrete"};
+    int k = m->opt.integrator;
+    mju_warning(PLUGIN_NAME ": config '%s' = 'rosenbrock': expected the model's integrator to be "
+                "Euler, implicit or implicitfast (one act update per step), found '%s'; use "
+                "act_integrator 'mujoco' with it", kActIntegrator,
+                k >= 0 && k < (int)(sizeof(names) / sizeof(names[0])) ? names[k] : "unknown");
+    return 0;
   }
   return 1;
 }
@@ -475,45 +643,49 @@ static void pneumatic_reset(const mjModel* m, mjtNum* plugin_state, void* plugin
   (void)instance;   /* no plugin state: everything time-varying is in act */
 }
 
+/* chamber j's inputs: its clipped valve command and the runtime fault inputs, docs/pneumatic.md "Extras,
+ * default off": dynprm[1] = leak area to the atmosphere (m^2; <= 0 or NaN: none), dynprm[2] = change of
+ * this chamber's supply pressure (Pa; the supply port stays at or above atmosphere) */
+static ChamberInput chamber_input(const Pneumatic* c, const mjModel* m, const mjData* d, int actuator) {
+  ChamberInput in;
+  double u = d->ctrl[actuator];
+  if (m->actuator_ctrllimited[actuator]) {
+    u = fmin(fmax(u, m->actuator_ctrlrange[2 * actuator]), m->actuator_ctrlrange[2 * actuator + 1]);
+  }
+  in.u = fmin(fmax(u, -1.0), 1.0);                                   /* eq. 12 input */
+  const mjtNum* fault = m->actuator_dynprm + mjNDYN * actuator;
+  in.leak_m2 = fault[1] > 0 ? fault[1] : 0;
+  in.supply_pa = c->supply_pressure_pa + fault[2];
+  if (!(in.supply_pa > c->atm_pressure_pa)) {
+    in.supply_pa = c->atm_pressure_pa;
+  }
+  return in;
+}
+
 static void pneumatic_act_dot(const mjModel* m, mjData* d, int instance) {
   const Pneumatic* c = (const Pneumatic*)d->plugin_data[instance];
   double xp_m = d->ten_length[c->tendon] - c->range_centre_m;
   double xp_dot_m_s = d->ten_velocity[c->tendon];
-  double half_l = c->half_stroke_m;
-  double x_hat_m = fmin(fmax(xp_m, -half_l), half_l);     /* eq. 2-3: clipped position */
-  double x_dot_m_s = xp_dot_m_s;                          /* derivative of the clipped position */
-  if ((xp_m >= half_l && xp_dot_m_s > 0) || (xp_m <= -half_l && xp_dot_m_s < 0)) {
-    x_dot_m_s = 0;
-  }
-
-  /* eq. 3: chamber volumes and their rates */
-  double volume_m3[2] = {c->dead_volume_a_m3 + c->area_a_m2 * (half_l + x_hat_m),
-                         c->dead_volume_b_m3 + c->area_b_m2 * (half_l - x_hat_m)};
-  double volume_rate_m3_s[2] = {c->area_a_m2 * x_dot_m_s, -(c->area_b_m2 * x_dot_m_s)};
-
+  int own_step = c->rosenbrock && is_single_stage(m->opt.integrator);
+  double h_s = m->opt.timestep;
   for (int j = 0; j < 2; j++) {
     int i = c->actuator[j];
-    int adr = m->actuator_actadr[i];
-    double pressure_pa = d->act[adr] + c->atm_pressure_pa;           /* absolute */
-    double z = d->act[adr + 1];
-    /* runtime fault inputs, docs/pneumatic.md "Extras, default off": dynprm[1] = leak area to the
-     * atmosphere (m^2; <= 0 or NaN: none), dynprm[2] = change of this chamber's supply pressure (Pa;
-     * the supply port stays at or above atmosphere) */
-    const mjtNum* fault = m->actuator_dynprm + mjNDYN * i;
-    double leak_m2 = fault[1] > 0 ? fault[1] : 0;
-    double supply_pa = c->supply_pressure_pa + fault[2];
-    if (!(supply_pa > c->atm_pressure_pa)) {
-      supply_pa = c->atm_pressure_pa;
+    double* act = d->act + m->actuator_actadr[i];
+    double* act_dot = d->act_dot + m->actuator_actadr[i];
+    ChamberInput in = chamber_input(c, m, d, i);
+    if (own_step) {
+      /* the step's mean rate: MuJoCo's update act + h act_dot lands on the ROS2 solution (the pattern
+       * of MuJoCo's own mujoco.pid plugin) */
+      double y[3] = {act[0], act[1], act[2]};
+      chamber_step(c, &in, j, xp_m, xp_dot_m_s, h_s, y);
+      for (int k = 0; k < 3; k++) {
+        act_dot[k] = (y[k] - act[k]) / h_s;
+      }
+    } else {
+      double volume_m3, volume_rate_m3_s;
+      chamber_volume(c, j, xp_m, xp_dot_m_s, &volume_m3, &volume_rate_m3_s);
+      chamber_rates(c, &in, volume_m3, volume_rate_m3_s, act, act_dot, NULL);
     }
-    double mdot_kg_s = valve_mass_flow(c, z, pressure_pa, supply_pa);  /* eq. 13-15 */
-    double mdot_in_kg_s = mdot_kg_s;
-    if (leak_m2 > 0) {
-      mdot_in_kg_s += orifice_mass_flow(c, leak_m2, pressure_pa, c->atm_pressure_pa);
-    }
-    d->act_dot[adr] = pressure_rate(c, pressure_pa, mdot_in_kg_s, volume_m3[j],
-                                    volume_rate_m3_s[j]);            /* eq. 1 */
-    d->act_dot[adr + 1] = spool_rate(c, m, d, i, z);                 /* eq. 12 */
-    d->act_dot[adr + 2] = z > 0 ? mdot_kg_s : 0;                     /* supply draw */
   }
 }
 
