@@ -364,10 +364,11 @@ _F8 = np.dtype(float)
 
 
 def as_batch(a, shape: tuple[int, ...], what: str) -> np.ndarray:
-    """`a` as a C-contiguous float64 array of `shape` (broadcast if it is not one already), the form the
-    per-tick kernels take. Arrays that already are pass through untouched (the fast path); a shape that
-    does not broadcast raises ValueError naming `what`."""
-    if type(a) is np.ndarray and a.shape == shape and a.dtype == _F8 and a.flags.c_contiguous:
+    """`a` as a float64 array of `shape` (broadcast and made C-contiguous if it is not a float64 array of
+    that shape already), the form the per-tick kernels take. Arrays that already are pass through
+    untouched (the fast path; a non-contiguous view is fine: numba compiles that layout once); a shape
+    that does not broadcast raises ValueError naming `what`."""
+    if type(a) is np.ndarray and a.dtype is _F8 and a.shape == shape:
         return a
     arr = np.asarray(a, dtype=float)
     try:
@@ -375,6 +376,15 @@ def as_batch(a, shape: tuple[int, ...], what: str) -> np.ndarray:
     except ValueError:
         raise ValueError(f"{what}: shape {arr.shape} does not fit the batch shape {shape} "
                          "(reset(batch_size) sets a controller's batch)") from None
+
+
+def as_batches(arrays: tuple, shapes: tuple, names: tuple) -> tuple:
+    """`as_batch` over several arrays: the tuple itself when every one already is a float64 array of its
+    shape (one tight check per tick instead of a call per array)."""
+    for a, shape in zip(arrays, shapes):
+        if type(a) is not np.ndarray or a.dtype is not _F8 or a.shape != shape:
+            return tuple(as_batch(a, shape, name) for a, shape, name in zip(arrays, shapes, names))
+    return arrays
 
 
 def broadcast_call(loop, consts: tuple, nout: int, *args):

@@ -179,21 +179,23 @@ def valve_command(z, area_slope_m2, beta_rate_m2_s, e2_m2, s1_pa, mu, volume_m3,
 as_batch = _k.as_batch
 
 
+_INPUT_NAMES = ("measurement.pressure_pa", "measurement.position_m", "measurement.velocity_m_s",
+                "measurement.acceleration_m_s2", "reference.force_n", "reference.force_rate_n_s",
+                "reference.force_accel_n_s2", "reference.stiffness_n_m", "reference.stiffness_rate_n_m_s",
+                "reference.stiffness_accel_n_m_s2")
+_INPUT_SHAPES: dict[int, tuple] = {}
+
+
 def step_inputs(batch_size: int, measurement: Measurement, reference: Reference) -> tuple:
     """The ten per-tick input arrays of the controller kernels: P (B, 2), xp, ẋp, ẍp, Fd, Ḟd, F̈d, Kd, K̇d,
     K̈d (B,)."""
-    s1, s2 = (batch_size,), (batch_size, 2)
+    shapes = _INPUT_SHAPES.get(batch_size)
+    if shapes is None:
+        shapes = _INPUT_SHAPES[batch_size] = ((batch_size, 2),) + ((batch_size,),) * 9
     m, r = measurement, reference
-    return (as_batch(m.pressure_pa, s2, "measurement.pressure_pa"),
-            as_batch(m.position_m, s1, "measurement.position_m"),
-            as_batch(m.velocity_m_s, s1, "measurement.velocity_m_s"),
-            as_batch(m.acceleration_m_s2, s1, "measurement.acceleration_m_s2"),
-            as_batch(r.force_n, s1, "reference.force_n"),
-            as_batch(r.force_rate_n_s, s1, "reference.force_rate_n_s"),
-            as_batch(r.force_accel_n_s2, s1, "reference.force_accel_n_s2"),
-            as_batch(r.stiffness_n_m, s1, "reference.stiffness_n_m"),
-            as_batch(r.stiffness_rate_n_m_s, s1, "reference.stiffness_rate_n_m_s"),
-            as_batch(r.stiffness_accel_n_m_s2, s1, "reference.stiffness_accel_n_m_s2"))
+    return _k.as_batches((m.pressure_pa, m.position_m, m.velocity_m_s, m.acceleration_m_s2, r.force_n,
+                          r.force_rate_n_s, r.force_accel_n_s2, r.stiffness_n_m, r.stiffness_rate_n_m_s,
+                          r.stiffness_accel_n_m_s2), shapes, _INPUT_NAMES)
 
 
 #: Rows of the backstepping diagnostics array (B, 2 per row).

@@ -177,9 +177,10 @@ class SensorSuite:
         first = self._state is None
         if first:
             self._state = np.zeros((b, 3))
-        _measure_kernel(self._adc, self._a, self._gain, _k.as_batch(pressure_pa, (b, 2), "pressure_pa"),
-                        _k.as_batch(position_m, (b,), "position_m"), noise_p, noise_x, first, self._state,
-                        p, x, v, acc)
+        pressure_pa, position_m = _k.as_batches((pressure_pa, position_m), ((b, 2), (b,)),
+                                                ("pressure_pa", "position_m"))
+        _measure_kernel(self._adc, self._a, self._gain, pressure_pa, position_m, noise_p, noise_x, first,
+                        self._state, p, x, v, acc)
         return Measurement(time_s, p, x, v, acc)
 
     def estimator_response(self, frequency_hz):

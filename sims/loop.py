@@ -29,11 +29,15 @@ import mujoco
 import numpy as np
 
 from orthosim.actuator import PLUGIN_NAME, PneumaticParams
+from orthosim.actuator.kernels import jit
 from orthosim.control.types import ControlOutput, Measurement
 from orthosim.sims.reference import ReferenceTable
 from orthosim.sims.scenario import Scenario, ScenarioError
 
 VENT_COMMAND = -1.0
+#: Integrators whose step is mj_step1 + mj_step2 (MuJoCo: RK4 evaluates the dynamics four times).
+_SINGLE_STAGE = frozenset(int(i) for i in (mujoco.mjtIntegrator.mjINT_EULER, mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                                           mujoco.mjtIntegrator.mjINT_IMPLICITFAST))
 _INTEGRATORS = {"Euler": "mjINT_EULER", "RK4": "mjINT_RK4", "implicit": "mjINT_IMPLICIT",
                 "implicitfast": "mjINT_IMPLICITFAST"}
 
@@ -73,6 +77,25 @@ GUARD_SPOOL = 10.0
 GUARD_QVEL = 1e4
 
 
+@jit
+def _guard_ok(warning_number, warning_idx, seen, act, lo, hi, qpos, qvel):
+    """The guard's fast path: no new fatal warning, act within [lo, hi], qpos finite, |qvel| <= GUARD_QVEL
+    (NaN fails every comparison)."""
+    for j in range(warning_idx.shape[0]):
+        if warning_number[warning_idx[j]] > seen[j]:
+            return False
+    for i in range(act.shape[0]):
+        if not (act[i] >= lo[i] and act[i] <= hi[i]):
+            return False
+    for i in range(qpos.shape[0]):
+        if not np.isfinite(qpos[i]):
+            return False
+    for i in range(qvel.shape[0]):
+        if not abs(qvel[i]) <= GUARD_QVEL:
+            return False
+    return True
+
+
 class Guard:
     """Cheap divergence checks on a `MujocoPlant` (B = 1): `check(time_s)` raises `SimulationDiverged`."""
 
@@ -95,7 +118,9 @@ class Guard:
             self.v_names[int(m.jnt_dofadr[j])] = f"qvel of joint '{name}'"
         self.warnings = [(int(getattr(mujoco.mjtWarning, w)), w, text) for w, text in FATAL_WARNINGS.items()]
         self.warning_idx = np.array([i for i, _, _ in self.warnings])
-        self.seen = np.asarray(d.warning.number)[self.warning_idx].copy()
+        # live views of MjData's arrays, looked up once
+        self._warning_number, self._act, self._qpos, self._qvel = d.warning.number, d.act, d.qpos, d.qvel
+        self.seen = self._warning_number[self.warning_idx].copy()
         self.bounds_lo = np.full(m.na, -1e300)  # finite: ±inf fail the fast path too
         self.bounds_hi = np.full(m.na, 1e300)
         self.bounds_lo[plant.pressure_idx], self.bounds_hi[plant.pressure_idx] = self.p_lo, self.p_hi
@@ -104,14 +129,9 @@ class Guard:
                                for i in range(m.nu)]
 
     def check(self, time_s: float) -> None:
-        d = self.data
-        act, qvel = d.act, d.qvel
-        # fast path (one numpy expression per array; NaN fails every comparison)
-        if (not (np.asarray(d.warning.number)[self.warning_idx] > self.seen).any()
-                and ((act >= self.bounds_lo) & (act <= self.bounds_hi)).all()
-                and np.isfinite(d.qpos).all() and (np.abs(qvel) <= GUARD_QVEL).all()):
-            return
-        self._diagnose(time_s)
+        if not _guard_ok(self._warning_number, self.warning_idx, self.seen, self._act, self.bounds_lo,
+                         self.bounds_hi, self._qpos, self._qvel):
+            self._diagnose(time_s)
 
     def _diagnose(self, time_s: float) -> None:
         d = self.data
@@ -221,6 +241,41 @@ class PlantState:
     piston_velocity_m_s: np.ndarray  # (B,)
     joint_position: np.ndarray  # (B,)  the joint the cylinder drives (m or rad)
     joint_velocity: np.ndarray  # (B,)
+    #: (B, PLANT_WIDTH) array the fields above are views of, in PLANT_COLUMNS order, if the plant read it
+    #: packed (one copy records it); None otherwise
+    packed: np.ndarray | None = None
+
+
+#: The packed plant state's columns: (PlantState field, first column, width).
+PLANT_COLUMNS = (("pressure_pa", 0, 2), ("spool", 2, 2), ("supply_mass_kg", 4, 2), ("piston_position_m", 6, 1),
+                 ("piston_velocity_m_s", 7, 1), ("joint_position", 8, 1), ("joint_velocity", 9, 1))
+PLANT_WIDTH = 10
+
+
+#: Index tuples of the PlantState fields in a packed array, by its number of dimensions.
+_VIEW_KEYS = {ndim: tuple((slice(None),) * (ndim - 1) + (slice(c, c + w) if w > 1 else c,)
+                          for _, c, w in PLANT_COLUMNS) for ndim in (2, 3)}
+
+
+def _packed_views(packed: np.ndarray) -> list[np.ndarray]:
+    """The PlantState fields as views of a (B, PLANT_WIDTH) or (T, B, PLANT_WIDTH) array, in PLANT_COLUMNS
+    order (precomputed index tuples: this runs every tick)."""
+    return [packed[key] for key in _VIEW_KEYS[packed.ndim]]
+
+
+@jit
+def _gather_state(act, ten_length, ten_velocity, qpos, qvel, act_rows, atm_pa, tendon, range_centre_m,
+                  qpos_adr, dof_adr, out):
+    """One MjData's PlantState into out (1, PLANT_WIDTH): absolute pressures, spools, air drawn (act rows
+    [p, z, m] per chamber), xp, ẋp, the driven joint's qpos and qvel."""
+    for c in range(2):
+        out[0, c] = act[act_rows[c, 0]] + atm_pa
+        out[0, 2 + c] = act[act_rows[c, 1]]
+        out[0, 4 + c] = act[act_rows[c, 2]]
+    out[0, 6] = ten_length[tendon] - range_centre_m
+    out[0, 7] = ten_velocity[tendon]
+    out[0, 8] = qpos[qpos_adr]
+    out[0, 9] = qvel[dof_adr]
 
 
 class MujocoPlant:
@@ -248,11 +303,11 @@ class MujocoPlant:
         self.qpos_adr = int(model.jnt_qposadr[self.joint])
         self.dof_adr = int(model.jnt_dofadr[self.joint])
         self.atm_pa = PneumaticParams.from_model(model, 0).supply.atm_pressure
-        # index arrays: fancy indexing returns fresh (B,)-shaped copies in one call each
-        self._act_rows = np.stack([adr, adr + 1, adr + 2], axis=1)  # (2, 3)
-        self._ten = np.array([self.tendon])
-        self._qpos = np.array([self.qpos_adr])
-        self._dof = np.array([self.dof_adr])
+        self._act_rows = np.stack([adr, adr + 1, adr + 2], axis=1)  # (2, 3): [p, z, m] per chamber
+        # MjData's arrays, looked up once (each attribute access builds a new numpy view)
+        d = self.data
+        self._act, self._ten_length, self._ten_velocity = d.act, d.ten_length, d.ten_velocity
+        self._qpos_v, self._qvel_v, self._ctrl = d.qpos, d.qvel, d.ctrl
 
     def _driven_joint(self) -> int:
         """The load servo's joint if there is one, else the hinge/slide joint that moves the tendon most."""
@@ -289,34 +344,38 @@ class MujocoPlant:
         """The state at `data.time`, every field at that same instant (fresh arrays, safe to keep).
 
         After `mj_step`, qpos/qvel/act/time are advanced but tendon lengths and velocities still describe
-        the start of the last step; `advance` therefore recomputes the position- and velocity-dependent
-        quantities (mj_fwdPosition + mj_fwdVelocity) so that everything read here is at `data.time`."""
-        d = self.data
-        act = d.act[self._act_rows]  # (2, 3) copy: [gauge pressure, spool, air drawn] per chamber
-        return PlantState(
-            d.time,
-            (act[:, 0] + self.atm_pa)[None, :],
-            act[None, :, 1],
-            act[None, :, 2],
-            d.ten_length[self._ten] - self.range_centre_m,
-            d.ten_velocity[self._ten],
-            d.qpos[self._qpos],
-            d.qvel[self._dof],
-        )
+        the start of the last step; `advance` therefore ends with the position and velocity stages at the
+        new state (mj_step1, or mj_fwdPosition + mj_fwdVelocity) so that everything read here is at
+        `data.time`."""
+        packed = np.empty((1, PLANT_WIDTH))
+        _gather_state(self._act, self._ten_length, self._ten_velocity, self._qpos_v, self._qvel_v,
+                      self._act_rows, self.atm_pa, self.tendon, self.range_centre_m, self.qpos_adr, self.dof_adr,
+                      packed)
+        return PlantState(self.data.time, *_packed_views(packed), packed)
 
     def apply(self, valve_command: np.ndarray, load_command: np.ndarray | None) -> None:
         """Valve commands (B, 2) and the load servo's target (B,), held until the next call."""
-        d = self.data
-        d.ctrl[self.chambers] = valve_command[0]
+        ctrl = self._ctrl
+        ctrl[self.chambers] = valve_command[0]
         if load_command is not None and self.load_actuator is not None:
-            d.ctrl[self.load_actuator] = load_command[0]
+            ctrl[self.load_actuator] = load_command[0]
 
     def advance(self, nstep: int) -> None:
-        """N physics steps, then bring the position/velocity-dependent quantities to the new time."""
+        """N physics steps, leaving the position/velocity-dependent quantities at the new time.
+
+        With a single-stage integrator (Euler, implicit, implicitfast) this is MuJoCo's mj_step1/mj_step2
+        split: the read's position and velocity stages are the first half of the next step, so the tick
+        costs N steps (bit-identical to mj_step). With RK4: mj_step, then mj_fwdPosition + mj_fwdVelocity."""
         m, d = self.model, self.data
-        mujoco.mj_step(m, d, nstep)
-        mujoco.mj_fwdPosition(m, d)
-        mujoco.mj_fwdVelocity(m, d)
+        if m.opt.integrator in _SINGLE_STAGE:
+            mujoco.mj_step2(m, d)
+            if nstep > 1:
+                mujoco.mj_step(m, d, nstep - 1)
+            mujoco.mj_step1(m, d)
+        else:
+            mujoco.mj_step(m, d, nstep)
+            mujoco.mj_fwdPosition(m, d)
+            mujoco.mj_fwdVelocity(m, d)
 
     def unstable(self) -> bool:
         """MuJoCo detected divergence (bad qacc → automatic reset) or the state is not finite."""
@@ -330,18 +389,15 @@ class MujocoPlant:
 
 
 class Recording:
-    """Preallocated per-tick arrays, batch-leading after the tick axis: (T, B) or (T, B, 2)."""
+    """Preallocated per-tick arrays, batch-leading after the tick axis: (T, B) or (T, B, 2). The plant's
+    fields are views of one packed (T, B, PLANT_WIDTH) array, so a packed PlantState records in one copy."""
 
     def __init__(self, n_ticks: int, batch_size: int):
         t, b = n_ticks, batch_size
         self.time_s = np.zeros(t)
-        self.pressure_pa = np.zeros((t, b, 2))
-        self.spool = np.zeros((t, b, 2))
-        self.supply_mass_kg = np.zeros((t, b, 2))
-        self.piston_position_m = np.zeros((t, b))
-        self.piston_velocity_m_s = np.zeros((t, b))
-        self.joint_position = np.zeros((t, b))
-        self.joint_velocity = np.zeros((t, b))
+        self.plant = np.zeros((t, b, PLANT_WIDTH))
+        for (name, _, _), view in zip(PLANT_COLUMNS, _packed_views(self.plant)):
+            setattr(self, name, view)
         self.valve_command = np.zeros((t, b, 2))
         self.pressure_desired_pa = np.full((t, b, 2), np.nan)
         self.clipped = np.zeros((t, b), dtype=bool)
@@ -353,13 +409,11 @@ class Recording:
 
     def record(self, k: int, s: PlantState, out: ControlOutput, meas: Measurement | None) -> None:
         self.time_s[k] = s.time_s
-        self.pressure_pa[k] = s.pressure_pa
-        self.spool[k] = s.spool
-        self.supply_mass_kg[k] = s.supply_mass_kg
-        self.piston_position_m[k] = s.piston_position_m
-        self.piston_velocity_m_s[k] = s.piston_velocity_m_s
-        self.joint_position[k] = s.joint_position
-        self.joint_velocity[k] = s.joint_velocity
+        if s.packed is not None:
+            self.plant[k] = s.packed
+        else:
+            for name, _, _ in PLANT_COLUMNS:
+                getattr(self, name)[k] = getattr(s, name)
         self.valve_command[k] = out.valve_command
         self.pressure_desired_pa[k] = out.pressure_desired_pa
         self.clipped[k] = out.clipped
@@ -580,10 +634,10 @@ class ForearmPlant(MujocoPlant):
         mujoco.mj_forward(m, d)
 
     def apply(self, valve_command: np.ndarray, wearer_ctrl: np.ndarray | None) -> None:
-        d = self.data
-        d.ctrl[self.chambers] = valve_command[0]
+        ctrl = self._ctrl
+        ctrl[self.chambers] = valve_command[0]
         if wearer_ctrl is not None:
-            d.ctrl[self.wearer_actuators] = wearer_ctrl[0]
+            ctrl[self.wearer_actuators] = wearer_ctrl[0]
 
 
 @dataclass
