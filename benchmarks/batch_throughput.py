@@ -6,8 +6,9 @@ Prints, from one run, simulated seconds per wall second (every member's settle +
 single runs (`loop.simulate`, B = 1) and batches of each size (`batch.simulate_batch`, tremor-severe,
 seeds 0…B−1), each closed loop (sensors, WFLC estimator, cancel+stiffness strategy, backstepping-SMC)
 and physics-only (the same plant with constant valve and wearer commands: only apply + Batch.step per
-tick), and their ratio. `--timestep` sets the scenario's `physics.timestep_s` (the model default is RK4 at
-1.25e-4 s; docs/pneumatic.md's accuracy table lists the error at others); `--nthread` the Batch's threads
+tick), and their ratio. `--timestep` sets the scenario's `physics.timestep_s` (the model default is implicitfast at
+5e-4 s with the plugin's own chamber integration; docs/pneumatic.md's accuracy table lists the error at
+others); `--nthread` the Batch's threads
 (0: one per CPU). The measurement is `orthosim.sims.perf.batch_throughput` (also in `orthosim bench`).
 """
 
@@ -16,7 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from orthosim.sims.perf import BATCH_SIZES, batch_setup, batch_throughput
+from orthosim.sims.perf import BATCH_SIZES, batch_setup, batch_throughput, integrator_name
 
 
 def main() -> None:
@@ -28,8 +29,8 @@ def main() -> None:
     args = ap.parse_args()
     setup = batch_setup(args.duration, args.timestep)
     _, model, nstep, n_ticks, sim_s = setup
-    print(f"tremor-severe, {sim_s:g} s simulated per run ({n_ticks} ticks), RK4 h = {model.opt.timestep:g} s "
-          f"({nstep} steps per tick), {os.cpu_count()} CPUs, Batch nthread = {args.nthread or os.cpu_count()}")
+    print(f"tremor-severe, {sim_s:g} s simulated per run ({n_ticks} ticks), {integrator_name(model)} "
+          f"h = {model.opt.timestep:g} s ({nstep} steps per tick), {os.cpu_count()} CPUs, Batch nthread = {args.nthread or os.cpu_count()}")
     rows = batch_throughput(args.duration, args.sizes, args.timestep, args.nthread, setup=setup)
     print()
     print("| runs | closed loop (sim s / wall s) | physics only (sim s / wall s) | closed / physics |")

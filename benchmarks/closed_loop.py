@@ -58,9 +58,9 @@ def instrumented(scenario) -> dict[str, float]:
         - params.supply.atm_pressure
     controller.reset(1)
     plant.reset(float(times[0]), gauge[None, :], refs.load_position_m[0])
-    parts = {"physics (mj_step + fwdPosition/Velocity)": Timed(plant.advance), "plant read": Timed(plant.read),
+    parts = {"physics (plant.advance: the steps)": Timed(plant.advance), "plant read": Timed(plant.read),
              "sensors.measure": Timed(sensors.measure), "controller.step": Timed(controller.step)}
-    plant.advance, plant.read = parts["physics (mj_step + fwdPosition/Velocity)"], parts["plant read"]
+    plant.advance, plant.read = parts["physics (plant.advance: the steps)"], parts["plant read"]
     sensors.measure, controller.step = parts["sensors.measure"], parts["controller.step"]
     t = time.perf_counter()
     loop.run_loop(plant, controller, sensors, refs, nstep, load_commands=refs.load_position_m)
