@@ -125,9 +125,14 @@ static double phi(const Pneumatic* c, double r, double* slope) {
     if (slope) *slope = 0;
     return c->phi_sonic;                         /* sonic, eq. 14 first branch */
   }
-  if (r <= kBandRatio) {
-    if (slope) *slope = psi_slope(c, r);
-    return psi(c, r);                            /* subsonic, eq. 14 second branch */
+  if (r <= kBandRatio) {                         /* subsonic, eq. 14 second branch */
+    if (!slope) {
+      return psi(c, r);
+    }
+    /* psi and psi' from the same two powers: r^(1/gamma) s and r^(1/gamma - 1) (s/gamma - k r^k/(2s)) */
+    double r_inv_gamma = pow(r, c->inv_gamma), rk = pow(r, c->k_exp), sq = sqrt(1 - rk);
+    *slope = r_inv_gamma / r * (sq / c->gamma - c->k_exp * rk / (2 * sq));
+    return r_inv_gamma * sq;
   }
   double delta = 1 - r;                          /* regularised band */
   if (slope) *slope = -(c->band_a + 2 * c->band_b * delta);
