@@ -151,11 +151,9 @@ def desired_pressures(params: PneumaticParams, force_n, stiffness_n_m, xp_m, *, 
     [Patm + margin, Psupply − margin]² with force priority (module docstring). Inputs broadcast; the
     result's arrays have shape (..., 2) [a, b] and (...,) for the flags.
     """
-    f = np.asarray(force_n, dtype=float)
-    args = np.broadcast_arrays(f, *(np.asarray(a, dtype=float) for a in (
-        force_rate_n_s, force_accel_n_s2, stiffness_n_m, stiffness_rate_n_m_s, stiffness_accel_n_m_s2,
-        xp_m, xp_dot_m_s, xp_ddot_m_s2)))
-    return DesiredPressureMap(params, margin_pa)(*args)
+    return DesiredPressureMap(params, margin_pa)(force_n, force_rate_n_s, force_accel_n_s2, stiffness_n_m,
+                                                 stiffness_rate_n_m_s, stiffness_accel_n_m_s2, xp_m, xp_dot_m_s,
+                                                 xp_ddot_m_s2)
 
 
 def force_stiffness(params: PneumaticParams, pressure_pa, xp_m):

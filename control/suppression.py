@@ -35,6 +35,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from orthosim.actuator import PneumaticParams
+from orthosim.actuator import kernels as _k
 from orthosim.control.types import Measurement, Reference
 
 STRATEGIES = ("cancel", "stiffness", "cancel+stiffness")
@@ -129,76 +130,145 @@ class CancelGains:
                            _finite("stiffness_n_per_mm", self.stiffness_n_per_mm, 0.0, 100.0))
 
 
+def _reach_constants(params: PneumaticParams, margin_pa: float) -> np.ndarray:
+    """The constants of `_reachable_one`: L/2, La, Lb, Patm·Ar, the force box [Gmin, Gmax] and the bounds
+    of the chamber forces Ab·Pmin, Aa·Pmin, Ab·Pmax, Aa·Pmax (Pmin = Patm + margin, Pmax = Psupply − margin)."""
+    cyl, sup = params.cylinder, params.supply
+    aa, ab = cyl.area_a_m2, cyl.area_b_m2
+    p_min, p_max = sup.atm_pressure + margin_pa, sup.supply_pressure - margin_pa
+    return np.array([cyl.stroke / 2, cyl.length_a_m, cyl.length_b_m, sup.atm_pressure * cyl.area_rod_m2,
+                     aa * p_min - ab * p_max, aa * p_max - ab * p_min, ab * p_min, aa * p_min, ab * p_max,
+                     aa * p_max])
+
+
+@_k.jit
+def _reachable_one(c, force_n, xp_m):
+    """`reachable_stiffness` for one cylinder (floats; c = `_reach_constants`): (Kmin, Kmax) in N/m."""
+    half = c[0]
+    x = np.minimum(np.maximum(xp_m, -half), half)
+    la = c[1] + x
+    lb = c[2] - x
+    g = np.minimum(np.maximum(force_n + c[3], c[4]), c[5])  # G = Fd + Patm·Ar, clipped to the box (eq. 5)
+    lo = np.maximum(c[6], c[7] - g)  # qb on the force line qa = qb + G with both pressures in the box
+    hi = np.minimum(c[8], c[9] - g)
+    return (lo + g) / la + lo / lb, (hi + g) / la + hi / lb  # eq. 10: K = qa/la + qb/lb
+
+
+@_k.jit
+def _reachable_loop(c, force_n, xp_m, k_min, k_max):
+    for i in range(force_n.shape[0]):
+        k_min[i], k_max[i] = _reachable_one(c, force_n[i], xp_m[i])
+
+
 def reachable_stiffness(params: PneumaticParams, force_n, xp_m, margin_pa: float = 0.0):
     """(Kmin, Kmax) in N/m: the air-spring stiffness (eq. 10) the chambers can hold at force Fd and
     piston position xp, with both pressures inside [Patm + margin, Psupply − margin]; the force is first
     clipped to what the box can make (as eq. 17's projection does). Arrays broadcast."""
-    cyl, sup = params.cylinder, params.supply
-    aa, ab = cyl.area_a_m2, cyl.area_b_m2
-    half = cyl.stroke / 2
-    x = np.clip(np.asarray(xp_m, dtype=float), -half, half)
-    la, lb = cyl.length_a_m + x, cyl.length_b_m - x
-    p_min, p_max = sup.atm_pressure + margin_pa, sup.supply_pressure - margin_pa
-    g = np.clip(np.asarray(force_n, dtype=float) + sup.atm_pressure * cyl.area_rod_m2,
-                aa * p_min - ab * p_max, aa * p_max - ab * p_min)
-    lo = np.maximum(ab * p_min, aa * p_min - g)
-    hi = np.minimum(ab * p_max, aa * p_max - g)
-    return (lo + g) / la + lo / lb, (hi + g) / la + hi / lb
+    return _k.broadcast_call(_reachable_loop, (_reach_constants(params, margin_pa),), 2, force_n, xp_m)
 
 
-class _Biquad:
-    """Second-order Butterworth low-pass or high-pass (bilinear transform), direct form II transposed,
-    over (B,). Primed on its first input (a low-pass starts at it, a high-pass at 0)."""
+def _butterworth2(cutoff_hz: float, dt_s: float, highpass: bool) -> tuple[float, ...]:
+    """(b0, b1, b2, a1, a2) of the second-order Butterworth low-pass or high-pass at `cutoff_hz`
+    (bilinear transform)."""
+    k = math.tan(math.pi * cutoff_hz * dt_s)
+    q = 1 / math.sqrt(2)
+    norm = 1 / (1 + k / q + k * k)
+    b = (norm, -2 * norm, norm) if highpass else (k * k * norm, 2 * k * k * norm, k * k * norm)
+    return b + (2 * (k * k - 1) * norm, (1 - k / q + k * k) * norm)
 
-    def __init__(self, cutoff_hz, dt_s: float, batch_size: int, highpass: bool = False):
-        """`cutoff_hz` a number, or one per member (B,): the coefficients are then (B,) arrays, each
-        computed with the same scalar arithmetic as a single filter's (so member b equals a single run)."""
-        if np.ndim(cutoff_hz) == 0:
-            self.b, self.a = self._coefficients(float(cutoff_hz), dt_s, highpass)
+
+@_k.jit
+def _section(cf, z, b, x, first, highpass):
+    """One sample of member b through a second-order section, direct form II transposed: cf (5, B) the
+    coefficients b0, b1, b2, a1, a2, z (2, B) its state, primed on the first sample at steady state on x
+    (a low-pass's output starts at x, a high-pass's at 0)."""
+    b0, b1, b2, a1, a2 = cf[0, b], cf[1, b], cf[2, b], cf[3, b], cf[4, b]
+    if first:
+        y = 0.0 if highpass else x
+        z[0, b] = b1 * x - a1 * y + (b2 * x - a2 * y)
+        z[1, b] = b2 * x - a2 * y
+    y = b0 * x + z[0, b]
+    z[0, b] = b1 * x - a1 * y + z[1, b]
+    z[1, b] = b2 * x - a2 * y
+    return y
+
+
+@_k.jit
+def _rate(ring, row, slot, full, b, value, span_s):
+    """(value_k − value_{k−N})/(N·dt) of member b from the ring buffer ring[row] (N, B), where `value`
+    replaces value_{k−N} at `slot`; 0 until the ring is `full` (N past values)."""
+    old = ring[row, slot, b]
+    ring[row, slot, b] = value
+    return (value - old) / span_s if full else 0.0
+
+
+#: Rows of the suppressor's per-member gain table (`Suppressor._gains`, (len, B)): `Suppressor._g` keys.
+_GAINS = ("cancel_stiffness_gain_n_per_mm", "cancel_damping_n_s_per_m", "cancel_max_force_n",
+          "cancel_stiffness_n_per_mm", "stiffness_n_per_mm", "damping_n_s_per_m", "min_stiffness_n_per_mm",
+          "max_stiffness_n_per_mm", "per_tremor_deg_n_per_mm", "voluntary_speed_deg_s", "scheduled",
+          "max_force_n", "velocity_alpha")
+_RAD_TO_DEG = 180.0 / math.pi
+
+
+@_k.jit
+def _suppress_step(use_cancel, use_spring, first, slot, full, span_s, g, cf, rc, x, v, tremor, amp, arm,
+                   filters, vel, ring, out, clipped):
+    """One tick of the strategy for B cylinders (the module docstring and `StiffnessProfile`, member by member).
+    g: gain table (rows `_GAINS`); cf (2, 5, B): high-pass and low-pass coefficients; rc: `_reach_constants`;
+    x, v: measured piston position and velocity; tremor, amp: the estimated tremor motion and amplitude at
+    the piston; arm: the moment arm (m/rad). State, updated in place: filters (3, 2, B) [HP(x), HP(v̂),
+    LP(v̂)], vel (B,) v̂, ring (3, N, B) the rate histories [x̂_tr, Fd, Kd]. Writes out (6, B) = Fd, Ḟd, F̈d,
+    Kd, K̇d, K̈d and clipped (B,). `first`: the first tick since reset; `slot`, `full`: the rings' state."""
+    for b in range(x.shape[0]):
+        xb = x[b]
+        force = 0.0
+        if use_cancel:
+            tr = tremor[b]
+            force = force - (g[0, b] * N_PER_MM * tr + g[1, b] * _rate(ring, 0, slot, full, b, tr, span_s))
+            force = np.minimum(np.maximum(force, -g[2, b]), g[2, b])
+        if use_spring:
+            vb = v[b]
+            vb = vb if first else vel[b] + g[12, b] * (vb - vel[b])  # first-order low-pass of v̂
+            vel[b] = vb
+            dx = _section(cf[0], filters[0], b, xb, first, True)  # deviation from the voluntary position
+            dv = _section(cf[0], filters[1], b, vb, first, True)  # deviation from the voluntary velocity
+            vol_rate = _section(cf[1], filters[2], b, vb, first, False)  # voluntary velocity, for the schedule
+            k = g[4, b]
+            speed_factor = 1.0
+            if g[10, b] != 0.0:  # scheduled: up with the tremor amplitude, down with the voluntary speed
+                amp_deg = amp[b] / arm[b] * _RAD_TO_DEG
+                k = np.minimum(np.maximum(k + g[8, b] * amp_deg, g[6, b]), g[7, b])
+                if np.isfinite(g[9, b]):
+                    ratio = np.abs(vol_rate) / arm[b] * _RAD_TO_DEG / g[9, b]
+                    speed_factor = 1.0 / (1.0 + ratio * ratio)
+                    k = k * speed_factor
+            k = k * N_PER_MM
+            request = k
+            spring = -k * dx - g[5, b] * speed_factor * dv
+            # the commanded spring must be one the chambers can hold at this force
+            k_lo, k_hi = _reachable_one(rc, force + spring, xb)
+            kd = np.minimum(np.maximum(k, k_lo), k_hi)
+            scale = np.minimum(kd / np.maximum(k, 1e-12), 1.0) if k > 0 else 1.0
+            max_f = g[11, b]
+            force = np.minimum(np.maximum(force + spring * scale, -max_f), max_f)
         else:
-            per = [self._coefficients(float(c), dt_s, highpass) for c in np.asarray(cutoff_hz, dtype=float)]
-            self.b = tuple(np.array([m[0][i] for m in per]) for i in range(3))
-            self.a = tuple(np.array([m[1][i] for m in per]) for i in range(2))
-        self.highpass = highpass
-        self.reset(batch_size)
+            kd = 0.0 + g[3, b] * N_PER_MM
+            request = kd
+            max_f = g[2, b]
+        k_lo, k_hi = _reachable_one(rc, force, xb)
+        # stay a hair inside the reachable interval so that eq. 17's projection does not flag rounding
+        kd = np.minimum(np.maximum(kd, k_lo * (1 + 1e-9)), k_hi * (1 - 1e-9))
+        # a zero stiffness request means "the softest air spring" and does not count as clipped
+        clipped[b] = request > k_hi or (request > 0 and request < k_lo) or np.abs(force) >= max_f
+        out[0, b] = force
+        out[1, b] = _rate(ring, 1, slot, full, b, force, span_s)
+        out[2, b] = 0.0
+        out[3, b] = kd
+        out[4, b] = _rate(ring, 2, slot, full, b, kd, span_s)
+        out[5, b] = 0.0
 
-    @staticmethod
-    def _coefficients(cutoff_hz: float, dt_s: float, highpass: bool):
-        k = math.tan(math.pi * cutoff_hz * dt_s)
-        q = 1 / math.sqrt(2)
-        norm = 1 / (1 + k / q + k * k)
-        if highpass:
-            b = (norm, -2 * norm, norm)
-        else:
-            b = (k * k * norm, 2 * k * k * norm, k * k * norm)
-        return b, (2 * (k * k - 1) * norm, (1 - k / q + k * k) * norm)
 
-    def reset(self, batch_size: int, value=None) -> None:
-        self.z1 = np.zeros(batch_size)
-        self.z2 = np.zeros(batch_size)
-        self.primed = value is not None
-        if value is not None:
-            self.prime(value)
-
-    def prime(self, x) -> None:
-        """Start at steady state on x (so the output starts at x, not at 0)."""
-        x = np.asarray(x, dtype=float)
-        b0, b1, b2 = self.b
-        a1, a2 = self.a
-        y = np.zeros_like(x) if self.highpass else x
-        self.z1 = b1 * x - a1 * y + (b2 * x - a2 * y)
-        self.z2 = b2 * x - a2 * y
-        self.primed = True
-
-    def __call__(self, x):
-        if not self.primed:
-            self.prime(x)
-        b0, b1, b2 = self.b
-        a1, a2 = self.a
-        y = b0 * x + self.z1
-        self.z1 = b1 * x - a1 * y + self.z2
-        self.z2 = b2 * x - a2 * y
-        return y
+_INPUTS = ("measurement.position_m", "measurement.velocity_m_s", "tremor_m", "tremor_amplitude_m", "m_per_rad")
 
 
 class Suppressor:
@@ -211,7 +281,10 @@ class Suppressor:
 
     `profile` and `cancel` are one set for every member, or a sequence of B (one per member, for a
     batch that compares profiles: `sims/batch.py`); per-member values become (B,) arrays and member b
-    then computes exactly what a single run with its own profile and gains computes."""
+    then computes exactly what a single run with its own profile and gains computes.
+
+    A tick is one compiled kernel (`_suppress_step`) over the batch, on state arrays updated in place;
+    `step` returns a fresh `Reference` (rows of one (6, B) array) and a fresh `clipped` every tick."""
 
     def __init__(self, strategy: str, params: PneumaticParams, dt_s: float, batch_size: int = 1, *,
                  profile: StiffnessProfile | None = None, cancel: CancelGains | None = None,
@@ -234,12 +307,13 @@ class Suppressor:
         if isinstance(rate_ticks, bool) or not isinstance(rate_ticks, int) or rate_ticks < 1:
             raise ValueError(f"rate_ticks = {rate_ticks!r}: expected an integer >= 1")
         self.rate_ticks = rate_ticks
+        self._span_s = rate_ticks * dt_s
         self.margin_pa = margin_pa
-        g = self._g
-        self._hp_x = _Biquad(g["lowpass_hz"], dt_s, batch_size, highpass=True)  # x − x_vol
-        self._hp_v = _Biquad(g["lowpass_hz"], dt_s, batch_size, highpass=True)  # v − v_vol
-        self._lp_v = _Biquad(g["lowpass_hz"], dt_s, batch_size)  # v_vol, for the speed schedule
-        self.vel_alpha = _each(lambda f: 1 - math.exp(-2 * math.pi * f * dt_s), g["velocity_lowpass_hz"])
+        self._reach = _reach_constants(params, margin_pa)
+        # HP(x) = x − x_vol and HP(v̂) = v̂ − v_vol share the high-pass; v_vol (the schedule's voluntary
+        # speed) is the low-pass; each a (5,) tuple, or (B, 5) with per-member cutoffs
+        self._sections = tuple(_each(lambda f, hp=hp: _butterworth2(f, dt_s, hp), self._g["lowpass_hz"])
+                               for hp in (True, False))
         self.reset(batch_size)
 
     def _set_gains(self, profiles, cancels) -> None:
@@ -255,9 +329,12 @@ class Suppressor:
         self._g = {name: get(profiles, name) for name in (
             "stiffness_n_per_mm", "damping_n_s_per_m", "min_stiffness_n_per_mm", "max_stiffness_n_per_mm",
             "per_tremor_deg_n_per_mm", "lowpass_hz", "velocity_lowpass_hz", "max_force_n")}
-        self._g["scheduled"] = get(profiles, "kind", lambda k: k == "scheduled")
-        # v0 = inf gives the speed factor 1/(1 + 0) = 1.0 exactly: the unscheduled case
+        self._g["scheduled"] = get(profiles, "kind", lambda k: float(k == "scheduled"))
+        # v0 = inf: the unscheduled speed factor 1
         self._g["voluntary_speed_deg_s"] = get(profiles, "voluntary_speed_deg_s", speed)
+        # the velocity estimate's first-order low-pass: v̂ ← v̂ + α·(v − v̂)
+        self._g["velocity_alpha"] = _each(lambda f: 1 - math.exp(-2 * math.pi * f * self.dt_s),
+                                          self._g["velocity_lowpass_hz"])
         for name in ("damping_n_s_per_m", "stiffness_gain_n_per_mm", "max_force_n", "stiffness_n_per_mm"):
             self._g["cancel_" + name] = get(cancels, name)
 
@@ -271,80 +348,28 @@ class Suppressor:
         if self.per_member and batch_size != len(self.profiles or self.cancels):
             raise ValueError(f"batch_size = {batch_size}: this suppressor has per-member gains for "
                              f"{len(self.profiles or self.cancels)} members")
-        self.batch_size = batch_size
-        for f in (self._hp_x, self._hp_v, self._lp_v):
-            f.reset(batch_size)
-        self._hist = {}  # name -> (ring buffer (N, B), index, filled)
-        self._vel = None
-        self.clipped = np.zeros(batch_size, dtype=bool)
-        zeros = np.zeros(batch_size)
-        self.last = {"voluntary_m": zeros, "spring_stiffness_n_m": zeros}
-
-    def _rate(self, name: str, value):
-        """(value_k − value_{k−N})/(N·dt); 0 until N past values exist."""
-        n = self.rate_ticks
-        ring, i, filled = self._hist.get(name, (None, 0, 0))
-        if ring is None:
-            ring = np.zeros((n, len(value)))
-        old = ring[i].copy()
-        ring[i] = value
-        rate = (value - old) / (n * self.dt_s) if filled >= n else np.zeros_like(value)
-        self._hist[name] = (ring, (i + 1) % n, min(filled + 1, n))
-        return rate
+        b = self.batch_size = batch_size
+        self._gains = np.array([np.broadcast_to(self._g[name], (b,)) for name in _GAINS])
+        self._coef = np.stack([np.broadcast_to(np.reshape(s, (-1, 5)).T, (5, b)) for s in self._sections])
+        self._filters = np.zeros((3, 2, b))
+        self._vel = np.zeros(b)
+        self._ring = np.zeros((3, self.rate_ticks, b))
+        self._count = 0
+        self._shapes = ((b,),) * len(_INPUTS)
+        self.clipped = np.zeros(b, dtype=bool)
 
     def step(self, meas: Measurement, tremor_m, tremor_amplitude_m, m_per_rad) -> Reference:
-        g = self._g
-        force = np.zeros(self.batch_size)
-        x = meas.position_m
-        if self.use_cancel:
-            tr = np.asarray(tremor_m, dtype=float)
-            force = force - (g["cancel_stiffness_gain_n_per_mm"] * N_PER_MM * tr
-                             + g["cancel_damping_n_s_per_m"] * self._rate("tremor", tr))
-            force = np.clip(force, -g["cancel_max_force_n"], g["cancel_max_force_n"])
-        if self.use_spring:
-            v = meas.velocity_m_s
-            self._vel = v.copy() if self._vel is None else self._vel + self.vel_alpha * (v - self._vel)
-            dx = self._hp_x(x)  # deviation from the voluntary position (high-passed position)
-            dv = self._hp_v(self._vel)  # deviation from the voluntary velocity
-            vol_rate = self._lp_v(self._vel)
-            k = np.full(self.batch_size, g["stiffness_n_per_mm"]) if np.ndim(g["stiffness_n_per_mm"]) == 0 \
-                else g["stiffness_n_per_mm"].copy()
-            speed_factor = 1.0
-            sched = g["scheduled"]
-            if np.any(sched):
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    amp_deg = np.degrees(np.asarray(tremor_amplitude_m, dtype=float) / m_per_rad)
-                    k_s = np.clip(k + g["per_tremor_deg_n_per_mm"] * amp_deg, g["min_stiffness_n_per_mm"],
-                                  g["max_stiffness_n_per_mm"])
-                    v0 = g["voluntary_speed_deg_s"]
-                    if np.any(np.isfinite(v0) & sched):
-                        speed = np.degrees(np.abs(vol_rate) / m_per_rad)
-                        factor = 1.0 / (1.0 + (speed / v0) ** 2)
-                        speed_factor = np.where(sched, factor, 1.0) if np.ndim(sched) else factor
-                        k_s = k_s * factor
-                k = np.where(sched, k_s, k) if np.ndim(sched) else k_s
-            k = k * N_PER_MM
-            raw_k = k
-            spring = -k * dx - g["damping_n_s_per_m"] * speed_factor * dv
-            # the commanded spring must be one the chambers can hold at this force
-            k_lo, k_hi = reachable_stiffness(self.params, force + spring, x, self.margin_pa)
-            k_clip = np.clip(k, k_lo, k_hi)
-            scale = np.where(k > 0, np.minimum(k_clip / np.maximum(k, 1e-12), 1.0), 1.0)
-            force = np.clip(force + spring * scale, -g["max_force_n"], g["max_force_n"])
-            kd = k_clip
-            self.last = {"voluntary_m": x - dx, "spring_stiffness_n_m": k_clip}
-        else:
-            kd = np.zeros(self.batch_size) + g["cancel_stiffness_n_per_mm"] * N_PER_MM
-        k_lo, k_hi = reachable_stiffness(self.params, force, x, self.margin_pa)
-        request = raw_k if self.use_spring else kd
-        # stay a hair inside the reachable interval so that eq. 17's projection does not flag rounding
-        kd = np.clip(kd, k_lo * (1 + 1e-9), k_hi * (1 - 1e-9))
-        max_f = g["max_force_n"] if self.use_spring else g["cancel_max_force_n"]
-        # a zero stiffness request means "the softest air spring" and does not count as clipped
-        self.clipped = (((request > k_hi) | ((request > 0) & (request < k_lo)))
-                        | (np.abs(force) >= max_f))
-        zero = np.zeros(self.batch_size)
-        return Reference(force, self._rate("force", force), zero, kd, self._rate("stiffness", kd), zero.copy())
+        b, n, count = self.batch_size, self.rate_ticks, self._count
+        x, v, tremor, amp, arm = _k.as_batches(
+            (meas.position_m, meas.velocity_m_s, tremor_m, tremor_amplitude_m, m_per_rad), self._shapes, _INPUTS)
+        out = np.empty((6, b))
+        clipped = np.empty(b, dtype=bool)
+        _suppress_step(self.use_cancel, self.use_spring, count == 0, count % n, count >= n, self._span_s,
+                       self._gains, self._coef, self._reach, x, v, tremor, amp, arm, self._filters, self._vel,
+                       self._ring, out, clipped)
+        self._count = count + 1
+        self.clipped = clipped
+        return Reference(out[0], out[1], out[2], out[3], out[4], out[5])
 
 
 def _members(value, cls, batch_size: int, name: str):

@@ -11,7 +11,7 @@ from the piston position; it contains voluntary motion below 2 Hz. Every estimat
 2. **Band-limiting**: a Butterworth high-pass (`highpass_hz`, `highpass_order`) removes the voluntary
    motion and the posture offset, a Butterworth low-pass (`lowpass_hz`, `lowpass_order`) the noise;
    both run as one state-space cascade of second-order sections (scipy.signal.butter design, exactly the
-   SOS recursions, vectorised over the batch). The filter state starts at the steady state of the first
+   SOS recursions, one compiled loop over the batch). The filter state starts at the steady state of the first
    sample, so a posture offset gives no transient.
 3. The **tracker** (below) models the band-limited signal y as a sum of sinusoids. Because the front end
    G(f) (boxcar × filters) is known exactly, every sinusoid is mapped back to the input by 1/G(f): the
@@ -43,9 +43,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
+from orthosim.actuator import kernels as _k
 from orthosim.control.options import check_option_fields
 
 KINDS = ("bandpass", "wflc", "bmflc")
+_CANDIDATE_STEP_HZ = 0.25  # WFLC loss-of-lock check: candidate frequencies across the band
 
 
 @dataclass
@@ -186,6 +188,7 @@ class _FrontEnd:
 
     def __init__(self, opts, dt_s: float):
         self.dec = opts.decimation
+        self.inv_dec = 1.0 / opts.decimation
         self.dt_tick = dt_s
         self.dt = dt_s * opts.decimation  # internal sample period
         fs = 1.0 / self.dt
@@ -204,6 +207,7 @@ class _FrontEnd:
         self.rest = np.linalg.solve(np.eye(self.n) - a, bv)
         # response table 0 … 40 Hz, step 0.0025 Hz (nearest-neighbour look-up of 1/G)
         self.table_df = 0.0025
+        self.inv_df = 1.0 / self.table_df
         f = np.arange(0.0, 40.0 + self.table_df, self.table_df)
         self.inverse_gain = 1.0 / self.response(np.maximum(f, 1e-3))
 
@@ -216,31 +220,103 @@ class _FrontEnd:
         return h * box
 
     def inverse(self, f_hz: np.ndarray) -> np.ndarray:
-        """1/G(f), table look-up (any shape)."""
-        i = np.minimum((f_hz * (1.0 / self.table_df) + 0.5).astype(np.intp), len(self.inverse_gain) - 1)
+        """1/G(f), table look-up (any shape; `_gain_index`)."""
+        f = np.asarray(f_hz, dtype=float)
+        i = np.empty(f.shape, dtype=np.intp)
+        _gain_indices(np.ravel(f), self.inv_df, len(self.inverse_gain) - 1, i.reshape(-1))
         return self.inverse_gain[i]
 
     def reset(self, batch_size: int) -> None:
         self.acc = np.zeros(batch_size)
         self.count = 0
-        self.x = None
+        self.x = np.zeros((batch_size, self.n))  # the cascade's state, at rest on the first window's mean
+        self.started = False
+        self._scratch = np.empty(self.n)
+        self._shape = (batch_size,)
 
-    def push(self, u: np.ndarray):
-        """Add one tick; returns the band-limited internal sample when a window completes, else None."""
-        self.acc = self.acc + u
+    def push(self, u) -> np.ndarray | None:
+        """Add one tick (B,); returns the band-limited internal sample (a fresh (B,) array) when a window
+        completes, else None."""
+        u = _k.as_batch(u, self._shape, "signal")
         self.count += 1
         if self.count < self.dec:
+            np.add(self.acc, u, out=self.acc)
             return None
-        mean = self.acc * (1.0 / self.dec)
-        self.acc = np.zeros_like(mean)
         self.count = 0
-        if self.x is None:
-            self.x = mean[:, None] * self.rest
-        # explicit row sums rather than `@`: BLAS's summation order depends on the batch size, and member b
-        # must compute the same bits in a batch of any size as alone (sims/batch.py)
-        y = _row_dot(self.x, self.c) + self.d * mean
-        self.x = _row_dot(self.x, self.a_t) + mean[:, None] * self.bv
+        y = np.empty(self._shape)
+        _front_sample(u, self.acc, self.inv_dec, self.started, self.x, self.rest, self.c, self.d, self.a_t,
+                      self.bv, self._scratch, y)
+        self.started = True
         return y
+
+
+@_k.jit
+def _gain_index(f_hz, inv_df, last):
+    """Nearest-neighbour index of f_hz in the 1/G table of step 1/inv_df from 0 Hz; `last` (the table's
+    end, 40 Hz) above it and for NaN."""
+    q = f_hz * inv_df + 0.5
+    return int(q) if q < last else last
+
+
+@_k.jit
+def _gain_indices(f_hz, inv_df, last, out):
+    for i in range(f_hz.shape[0]):
+        out[i] = _gain_index(f_hz[i], inv_df, last)
+
+
+@_k.jit
+def _row_sum_of_products(x, b, c):
+    """Σ_j x[b, j]·c[j] in the order numpy's `(x * c).sum(axis=1)` sums a row: in order below 8 terms, else
+    pairwise (eight running sums, combined as a tree, then the rest in order; up to 128 terms, the cascade
+    has at most 16 states)."""
+    n = c.shape[0]
+    if n < 8:
+        s = 0.0
+        for j in range(n):
+            s += x[b, j] * c[j]
+        return s
+    r0, r1, r2, r3 = x[b, 0] * c[0], x[b, 1] * c[1], x[b, 2] * c[2], x[b, 3] * c[3]
+    r4, r5, r6, r7 = x[b, 4] * c[4], x[b, 5] * c[5], x[b, 6] * c[6], x[b, 7] * c[7]
+    j = 8
+    while j < n - n % 8:
+        r0 += x[b, j] * c[j]
+        r1 += x[b, j + 1] * c[j + 1]
+        r2 += x[b, j + 2] * c[j + 2]
+        r3 += x[b, j + 3] * c[j + 3]
+        r4 += x[b, j + 4] * c[j + 4]
+        r5 += x[b, j + 5] * c[j + 5]
+        r6 += x[b, j + 6] * c[j + 6]
+        r7 += x[b, j + 7] * c[j + 7]
+        j += 8
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while j < n:
+        s += x[b, j] * c[j]
+        j += 1
+    return 0.0 + s
+
+
+@_k.jit
+def _front_sample(u, acc, inv_dec, started, x, rest, c, d, a_t, bv, scratch, y):
+    """The tick that completes a window: its mean (acc + u)/dec through the cascade, state x (B, n) in
+    place (set to the rest state of the mean first unless `started`), y = c·x + d·mean; acc cleared.
+    Explicit sums in one fixed order, so that member b computes the same bits in a batch of any size as
+    alone (sims/batch.py); they are numpy's (its row sum and `_row_dot`'s), so the results are those of
+    the array expressions y = (x·c).sum(axis=1) + d·mean, x ← `_row_dot`(x, Aᵀ) + mean·Bv bit for bit."""
+    n = x.shape[1]
+    for b in range(u.shape[0]):
+        mean = (acc[b] + u[b]) * inv_dec
+        acc[b] = 0.0
+        if not started:
+            for j in range(n):
+                x[b, j] = mean * rest[j]
+        y[b] = _row_sum_of_products(x, b, c) + d * mean
+        for i in range(n):  # x ← A·x + Bv·mean, as the row product x·Aᵀ
+            s = x[b, 0] * a_t[0, i]
+            for j in range(1, n):
+                s = s + x[b, j] * a_t[j, i]
+            scratch[i] = s + mean * bv[i]
+        for i in range(n):
+            x[b, i] = scratch[i]
 
 
 def _row_dot(x: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -413,9 +489,9 @@ class WFLCEstimator(_Base):
         self.hold_n = max(1, int(round(o.relock_hold_s / dt))) if o.relock_hold_s > 0 else 0
         self.edge_n = np.zeros(b, dtype=np.int64)
         nbuf = max(8, int(round(o.relock_window_s / dt)))
-        self.buf = np.zeros((b, nbuf))
+        self.buf = np.zeros((nbuf, b))  # tick-major: one internal sample of every member is one row
         self.n = 0
-        self.f_cand = np.arange(o.min_frequency_hz, o.max_frequency_hz + 1e-9, 0.25)
+        self.f_cand = np.arange(o.min_frequency_hz, o.max_frequency_hz + 1e-9, _CANDIDATE_STEP_HZ)
         arg = 2 * np.pi * np.outer(np.arange(nbuf) * dt, self.f_cand)  # (nbuf, K), oldest sample first
         hann = 0.5 - 0.5 * np.cos(2 * np.pi * (np.arange(nbuf) + 0.5) / nbuf)
         self.dft_c = hann[:, None] * np.cos(arg)
@@ -423,80 +499,123 @@ class WFLCEstimator(_Base):
         self.relocks = np.zeros(b, dtype=np.int64)  # number of re-initialisations (diagnostic)
         self.freeze_n = np.zeros(b, dtype=np.int64)  # internal samples left with ω0 held
         self.freeze_len = int(round(o.relock_freeze_s / dt))
-
-    def _relock(self):
-        """Loss-of-lock check (per member, after the update of ω0)."""
-        nbuf = self.buf.shape[1]
-        near = ((self.w0 <= self.edge_lo) | (self.w0 >= self.edge_hi)) & (self.freeze_n == 0)
-        self.edge_n = np.where(near, self.edge_n + 1, 0)
-        due = self.edge_n >= self.hold_n
-        if self.n < nbuf or not due.any():
-            return
-        rows = np.nonzero(due)[0]
-        self.edge_n = np.where(due, 0, self.edge_n)
-        # ring buffer in time order (oldest first): the newest sample is at (n − 1) mod nbuf
-        order = (np.arange(nbuf) + self.n) % nbuf
-        seg = self.buf[rows][:, order]
-        pw = _row_dot(seg, self.dft_c) ** 2 + _row_dot(seg, self.dft_s) ** 2  # (R, K), row-wise sums
-        k = np.clip(np.argmax(pw, axis=1), 1, len(self.f_cand) - 2)
-        # parabolic interpolation of log power around the strongest candidate (within ± half a step)
-        lp = np.log(np.maximum(pw[np.arange(len(rows))[:, None], k[:, None] + np.arange(-1, 2)], 1e-300))
-        den = lp[:, 0] - 2 * lp[:, 1] + lp[:, 2]
-        off = np.where(den < 0, 0.5 * (lp[:, 0] - lp[:, 2]) / np.where(den < 0, den, -1.0), 0.0)
-        f_peak = self.f_cand[k] + 0.25 * np.clip(off, -0.5, 0.5)
-        f_now = self.w0[rows] * (1.0 / (2 * np.pi * self.front.dt))
-        jump = np.abs(f_peak - f_now) >= self.options.relock_min_jump_hz
-        if not jump.any():
-            return
-        rows, f_peak = rows[jump], f_peak[jump]
-        self.w0 = self.w0.copy()
-        self.w0[rows] = 2 * np.pi * f_peak * self.front.dt
-        self.ws = self.ws.copy()
-        self.wc = self.wc.copy()
-        self.ws[rows] = 0.0
-        self.wc[rows] = 0.0
-        self.wb = self.wb.copy()
-        self.wb[rows] = 0.0
-        self.relocks = self.relocks.copy()
-        self.relocks[rows] += 1
-        self.freeze_n = self.freeze_n.copy()
-        self.freeze_n[rows] = self.freeze_len
+        self._consts = np.array([2 * o.mu0, 2 * o.mu1, 2 * o.mub, self.alpha, self.p_floor, self.w_lo, self.w_hi,
+                                 self.edge_lo, self.edge_hi, o.relock_min_jump_hz, 1.0 / (2 * np.pi * dt), dt,
+                                 self.front.inv_df, _CANDIDATE_STEP_HZ])
 
     def _track(self, y):
-        o = self.options
+        out = np.empty((self.dec + 2, self.batch_size))
+        _wflc_track(self._consts, self.hold_n, self.freeze_len, self.n, self.r, y, self.phi, self.w0, self.ws,
+                    self.wc, self.wb, self.p, self.edge_n, self.freeze_n, self.relocks, self.buf, self.dft_c,
+                    self.dft_s, self.f_cand, self.front.inverse_gain, self.ahead_s, out)
         if self.hold_n:
-            self.buf[:, self.n % self.buf.shape[1]] = y
             self.n += 1
-        rphi = self.phi[:, None] * self.r
-        s, c = np.sin(rphi), np.cos(rphi)
-        e = y - (self.ws * s + self.wc * c).sum(axis=1) - self.wb
-        self.p = self.p + self.alpha * (y * y - self.p)
-        grad = (self.r * (self.ws * c - self.wc * s)).sum(axis=1)
-        w0 = np.clip(self.w0 + (2 * o.mu0) * e * grad / (self.p + self.p_floor), self.w_lo, self.w_hi)
-        if self.hold_n:
-            frozen = self.freeze_n > 0
-            self.w0 = np.where(frozen, self.w0, w0)
-            self.freeze_n = np.where(frozen, self.freeze_n - 1, 0)
+        self._freq, self._amp = out[self.dec], out[self.dec + 1]
+        return out[:self.dec]
+
+
+@_k.jit
+def _log_power(pc, ps, i):
+    return math.log(np.maximum(pc[i] * pc[i] + ps[i] * ps[i], 1e-300))
+
+
+@_k.jit
+def _wflc_track(k, hold_n, freeze_len, n, r, y, phi, w0, ws, wc, wb, p, edge_n, freeze_n, relocks, buf, dft_c,
+                dft_s, f_cand, inverse_gain, ahead_s, out):
+    """One internal sample y (B,) of the WFLC (the class docstring's update, then the loss-of-lock check),
+    member by member; the state arrays are updated in place. k = `WFLCEstimator._consts`; n: internal
+    samples so far (the ring buffer `buf` (nbuf, B) gets row n mod nbuf when hold_n > 0). Writes out
+    (dec + 2, B): the tremor on this tick and the dec − 1 ahead, the frequency, the amplitude. Real
+    arithmetic throughout (the complex products written out, |c| = hypot): member b's bits depend neither on
+    B nor on numpy's SIMD kernels (whose complex product fuses a multiply-add: last-bit differences)."""
+    mu0_2, mu1_2, mub_2, alpha, p_floor, w_lo, w_hi = k[0], k[1], k[2], k[3], k[4], k[5], k[6]
+    edge_lo, edge_hi, min_jump, f_per_w, dt, inv_df, cand_step = k[7], k[8], k[9], k[10], k[11], k[12], k[13]
+    two_pi = 2 * np.pi
+    m_count, dec, nbuf, n_cand = r.shape[0], ahead_s.shape[0], buf.shape[0], f_cand.shape[0]
+    last = inverse_gain.shape[0] - 1
+    sn, cs = np.empty(m_count), np.empty(m_count)
+    cr_re, cr_im = np.empty(m_count), np.empty(m_count)
+    pc, ps = np.empty(n_cand), np.empty(n_cand)
+    for b in range(y.shape[0]):
+        yb = y[b]
+        if hold_n:
+            buf[n % nbuf, b] = yb
+        fit = 0.0
+        grad = 0.0
+        for m in range(m_count):
+            sn[m] = math.sin(phi[b] * r[m])
+            cs[m] = math.cos(phi[b] * r[m])
+            fit += ws[b, m] * sn[m] + wc[b, m] * cs[m]
+            grad += r[m] * (ws[b, m] * cs[m] - wc[b, m] * sn[m])
+        e = yb - fit - wb[b]  # ε = y − wᵀx − w_b
+        p[b] = p[b] + alpha * (yb * yb - p[b])
+        w0_new = np.minimum(np.maximum(w0[b] + mu0_2 * e * grad / (p[b] + p_floor), w_lo), w_hi)
+        if hold_n and freeze_n[b] > 0:
+            freeze_n[b] -= 1  # ω0 held after a re-initialisation
         else:
-            self.w0 = w0
-        k = (2 * o.mu1) * e[:, None]
-        self.ws = self.ws + k * s
-        self.wc = self.wc + k * c
-        if o.mub:
-            self.wb = self.wb + 2 * o.mub * e
-        if self.hold_n:
-            self._relock()
-        f = self.w0 * (1.0 / (2 * np.pi * self.front.dt))
-        # complex amplitudes c_r = w_c − j w_s (Re(c e^{jθ}) = w_c cos θ + w_s sin θ), referred to the input
-        cr = (self.wc - 1j * self.ws) * self.front.inverse(f[:, None] * self.r)
-        self._freq = f
-        self._amp = np.abs(cr[:, 0])
-        w_tick = 2 * np.pi * f
-        # phase on the ticks ahead: r(φ + ω·τ_i); table (dec, B)
-        ph = (self.phi[None, :, None] + w_tick[None, :, None] * self.ahead_s[:, None, None]) * self.r
-        table = (cr[None] * np.exp(1j * ph)).real.sum(axis=2)
-        self.phi = np.mod(self.phi + self.w0, 2 * np.pi)
-        return table
+            w0[b] = w0_new
+        gain = mu1_2 * e
+        for m in range(m_count):
+            ws[b, m] = ws[b, m] + gain * sn[m]
+            wc[b, m] = wc[b, m] + gain * cs[m]
+        if mub_2 != 0.0:
+            wb[b] = wb[b] + mub_2 * e
+        if hold_n:
+            # loss of lock: ω0 near a band edge for hold_n samples → the strongest band of the last nbuf
+            # samples of y (Hann-windowed DFT at the candidates, parabolic interpolation of log power)
+            near = (w0[b] <= edge_lo or w0[b] >= edge_hi) and freeze_n[b] == 0
+            edge_n[b] = edge_n[b] + 1 if near else 0
+            if n + 1 >= nbuf and edge_n[b] >= hold_n:
+                edge_n[b] = 0
+                for j in range(nbuf):  # oldest sample first; each candidate's sum in sample order
+                    v = buf[(j + n + 1) % nbuf, b]
+                    for i in range(n_cand):
+                        if j == 0:
+                            pc[i] = v * dft_c[0, i]
+                            ps[i] = v * dft_s[0, i]
+                        else:
+                            pc[i] = pc[i] + v * dft_c[j, i]
+                            ps[i] = ps[i] + v * dft_s[j, i]
+                best = 0
+                top = pc[0] * pc[0] + ps[0] * ps[0]
+                for i in range(1, n_cand):  # argmax (the first NaN wins)
+                    if np.isnan(top):
+                        break
+                    power = pc[i] * pc[i] + ps[i] * ps[i]
+                    if not power <= top:
+                        best, top = i, power
+                best = min(max(best, 1), n_cand - 2)
+                lp0 = _log_power(pc, ps, best - 1)
+                lp1 = _log_power(pc, ps, best)
+                lp2 = _log_power(pc, ps, best + 1)
+                den = lp0 - 2 * lp1 + lp2
+                off = 0.5 * (lp0 - lp2) / den if den < 0 else 0.0
+                f_peak = f_cand[best] + cand_step * np.minimum(np.maximum(off, -0.5), 0.5)
+                if np.abs(f_peak - w0[b] * f_per_w) >= min_jump:
+                    w0[b] = two_pi * f_peak * dt
+                    for m in range(m_count):
+                        ws[b, m] = 0.0
+                        wc[b, m] = 0.0
+                    wb[b] = 0.0
+                    relocks[b] += 1
+                    freeze_n[b] = freeze_len
+        f = w0[b] * f_per_w
+        # complex amplitudes c_r = (w_c − j w_s)·(1/G(r f)) (Re(c e^{jθ}) = w_c cos θ + w_s sin θ at the
+        # band-limited signal), referred to the input
+        for m in range(m_count):
+            g = inverse_gain[_gain_index(f * r[m], inv_df, last)]
+            cr_re[m] = wc[b, m] * g.real + ws[b, m] * g.imag
+            cr_im[m] = wc[b, m] * g.imag - ws[b, m] * g.real
+        out[dec, b] = f
+        out[dec + 1, b] = math.hypot(cr_re[0], cr_im[0])
+        w_tick = two_pi * f
+        for i in range(dec):  # phase on the ticks ahead: r(φ + ω·τ_i)
+            tremor = 0.0
+            for m in range(m_count):
+                theta = (phi[b] + w_tick * ahead_s[i]) * r[m]
+                tremor += cr_re[m] * math.cos(theta) - cr_im[m] * math.sin(theta)
+            out[i, b] = tremor
+        phi[b] = (phi[b] + w0[b]) % two_pi
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -21,7 +21,9 @@ single run of its scenario (tests/test_batch.py holds this to 1e-12).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import sys
 from collections.abc import Callable, Sequence
 
 import mujoco
@@ -29,10 +31,12 @@ import mujoco.batch
 import numpy as np
 
 from orthosim.actuator import PneumaticParams
+from orthosim.actuator import kernels as _k
 from orthosim.control.sensors import SensorConfig, SensorSuite
-from orthosim.sims.loop import (ArmGeometry, ForearmPlant, PlantState, Recording, RunError, Simulation,
-                                WearerRun, desired_mean_pressures, make_wearer, run_tremor_loop,
-                                steps_per_tick, tick_times, build_model, _wearer_modules)
+from orthosim.sims import loop as _loop
+from orthosim.sims.loop import (PLANT_WIDTH, ArmGeometry, ForearmPlant, PlantState, RunError, Simulation,
+                                WearerRun, make_wearer, run_tremor_loop, steps_per_tick, tick_times,
+                                build_model, _gather_state, _packed_views, _wearer_modules)
 from orthosim.sims.scenario import Scenario, ScenarioError
 
 # Scenario fields that must be equal across a batch (one model, one loop); the others may differ.
@@ -40,8 +44,35 @@ SHARED_FIELDS = ("duration_s", "settle_s", "control_rate_hz", "physics", "contro
                  "orthosis_mode", "plant", "strategy", "estimator", "estimator_options")
 
 
+def _make_gather(digest: str):
+    @_k.jit
+    def gather_batch(act, ten_length, ten_velocity, qpos, qvel, act_rows, atm_pa, tendon, range_centre_m,
+                     qpos_adr, dof_adr, out):
+        """`loop._gather_state` for every member: the packed PlantState rows, out (B, PLANT_WIDTH)."""
+        digest  # noqa: B018  part of numba's cache key: sources of every inlined file
+        for b in range(out.shape[0]):
+            _gather_state(act[b], ten_length[b], ten_velocity[b], qpos[b], qvel[b], act_rows, atm_pa, tendon,
+                          range_centre_m, qpos_adr, dof_adr, out[b:b + 1])
+
+    return gather_batch
+
+
+_gather_batch = _make_gather(_k.sources_digest(_loop, sys.modules[__name__]))
+
+
+@_k.jit
+def _write_ctrl(ctrl, chambers, valve_command, wearer, wearer_ctrl):
+    """ctrl[b, chambers] = valve_command[b] and ctrl[b, wearer] = wearer_ctrl[b] for every member."""
+    for b in range(ctrl.shape[0]):
+        for j in range(chambers.shape[0]):
+            ctrl[b, chambers[j]] = valve_command[b, j]
+        for j in range(wearer.shape[0]):
+            ctrl[b, wearer[j]] = wearer_ctrl[b, j]
+
+
 class BatchForearmPlant:
-    """`ForearmPlant`'s operations over B simulations of a `mujoco.batch.Batch` (nthread 0: all CPUs)."""
+    """`ForearmPlant`'s operations over B simulations of a `mujoco.batch.Batch` (nthread 0: all CPUs).
+    `read` gathers every member's state and `apply` writes every member's controls in one compiled loop."""
 
     def __init__(self, model: mujoco.MjModel, batch_size: int, nthread: int = 0):
         if batch_size < 1:
@@ -49,14 +80,18 @@ class BatchForearmPlant:
         single = ForearmPlant(model)  # finds chambers, tendon, driven joint and wearer actuators
         for name in ("model", "chambers", "pressure_idx", "spool_idx", "mass_idx", "tendon", "range_centre_m",
                      "load_actuator", "joint", "qpos_adr", "dof_adr", "atm_pa", "wearer_actuators",
-                     "muscle_joints"):
+                     "muscle_joints", "_act_rows"):
             setattr(self, name, getattr(single, name))
         self.batch_size = batch_size
         self.data = None  # no MjData per member (pose sampling is a single-run feature)
-        self.batch = b = mujoco.batch.Batch(model, batch_size, nthread)
+        self.batch = b = mujoco.batch.Batch(model, batch_size, nthread, persistent=True)
         self._time, self._act, self._qpos = b.bind("time"), b.bind("act"), b.bind("qpos")
         self._qvel, self._ctrl = b.bind("qvel"), b.bind("ctrl")
         self._ten_length, self._ten_velocity = b.bind("ten_length"), b.bind("ten_velocity")
+        self._chambers = np.ascontiguousarray(self.chambers, dtype=np.int64)
+        self._wearer = np.ascontiguousarray(self.wearer_actuators, dtype=np.int64)
+        self._no_wearer = (np.zeros(0, dtype=np.int64), np.zeros((batch_size, 0)))
+        self._shapes = {"valve": (batch_size, 2), "wearer": (batch_size, len(self._wearer))}
 
     def reset(self, time_s: float, gauge_pressure_pa: np.ndarray, joint_position: np.ndarray,
               wearer_ctrl: np.ndarray | None = None, qpos: np.ndarray | None = None) -> None:
@@ -73,23 +108,18 @@ class BatchForearmPlant:
         b.forward()
 
     def read(self) -> PlantState:
-        act = self._act
-        t = self.tendon
-        return PlantState(
-            float(self._time[0]),
-            act[:, self.pressure_idx] + self.atm_pa,
-            act[:, self.spool_idx],
-            act[:, self.mass_idx],
-            self._ten_length[:, t] - self.range_centre_m,
-            self._ten_velocity[:, t].copy(),
-            self._qpos[:, self.qpos_adr].copy(),
-            self._qvel[:, self.dof_adr].copy(),
-        )
+        """Every member's state at the batch's time (fresh arrays: views of one packed (B, PLANT_WIDTH))."""
+        packed = np.empty((self.batch_size, PLANT_WIDTH))
+        _gather_batch(self._act, self._ten_length, self._ten_velocity, self._qpos, self._qvel, self._act_rows,
+                      self.atm_pa, self.tendon, self.range_centre_m, self.qpos_adr, self.dof_adr, packed)
+        return PlantState(float(self._time[0]), *_packed_views(packed), packed)
 
     def apply(self, valve_command: np.ndarray, wearer_ctrl: np.ndarray | None) -> None:
-        self._ctrl[:, self.chambers] = valve_command
-        if wearer_ctrl is not None:
-            self._ctrl[:, self.wearer_actuators] = wearer_ctrl
+        """Valve commands (B, 2) and the wearer's actuators (B, 3), held until the next call."""
+        wearer, values = self._no_wearer if wearer_ctrl is None else (
+            self._wearer, _k.as_batch(wearer_ctrl, self._shapes["wearer"], "wearer_ctrl"))
+        _write_ctrl(self._ctrl, self._chambers, _k.as_batch(valve_command, self._shapes["valve"], "valve_command"),
+                    wearer, values)
 
     def advance(self, nstep: int) -> None:
         """N physics steps on every member; kinematics and tendon velocities at the new state."""
@@ -109,6 +139,7 @@ class MemberSeededSensors(SensorSuite):
         super().__init__(config, dt_s, len(seeds), seed=None)
         self.seeds = [int(s) for s in seeds]
         self._rngs = [np.random.default_rng(s) for s in self.seeds]
+        self._buffers = None  # (a chunk's normals (G, 3n), pressure block (n, B, 2), position block (n, B))
 
     def reset(self, seed=None) -> None:
         if seed is not None:
@@ -119,14 +150,36 @@ class MemberSeededSensors(SensorSuite):
     def _noise(self):
         if self._i >= len(self._block_p):
             n, b, c = self.config.noise_block, self.batch_size, self.config
-            bp, bx = np.empty((n, b, 2)), np.empty((n, b))
-            for i, rng in enumerate(self._rngs):
-                bp[:, i, :] = rng.standard_normal((n, 2)) * c.pressure_noise_pa
-                bx[:, i] = rng.standard_normal(n) * c.position_noise_m
-            self._block_p, self._block_x, self._i = bp, bx, 0
+            # member b's block is the single run's: standard_normal((n, 2)) then standard_normal(n), i.e. 3n
+            # numbers of its stream in order, drawn in one call into its row of a chunk of members; the
+            # tick-major blocks are reused (a tick's noise is used within the tick)
+            if self._buffers is None:
+                self._buffers = np.empty((min(b, _NOISE_CHUNK), 3 * n)), np.empty((n, b, 2)), np.empty((n, b))
+            normals, self._block_p, self._block_x = self._buffers
+            for first in range(0, b, len(normals)):
+                chunk = normals[:min(len(normals), b - first)]
+                for row, rng in zip(chunk, self._rngs[first:first + len(chunk)]):
+                    rng.standard_normal(out=row)
+                _scatter_noise(chunk, first, c.pressure_noise_pa, c.position_noise_m, self._block_p, self._block_x)
+            self._i = 0
         i = self._i
         self._i += 1
         return self._block_p[i], self._block_x[i]
+
+
+_NOISE_CHUNK = 16  # members drawn per chunk (their normals stay in cache until scattered)
+
+
+@_k.jit
+def _scatter_noise(normals, first, pressure_sigma, position_sigma, block_p, block_x):
+    """Members first … first + G − 1: their normals (G, 3n) (2n pressure, then n position) scaled to σ,
+    into their columns of the tick-major blocks (n, B, 2) and (n, B)."""
+    n = block_x.shape[0]
+    for t in range(n):
+        for g in range(normals.shape[0]):
+            block_p[t, first + g, 0] = normals[g, 2 * t] * pressure_sigma
+            block_p[t, first + g, 1] = normals[g, 2 * t + 1] * pressure_sigma
+            block_x[t, first + g] = normals[g, 2 * n + t] * position_sigma
 
 
 def check_batchable(scenarios: Sequence[Scenario]) -> None:
@@ -149,8 +202,11 @@ def simulate_batch(scenarios: Sequence[Scenario], *, nthread: int = 0,
                    progress: Callable[[int, int], None] | None = None,
                    model: mujoco.MjModel | None = None) -> list[Simulation]:
     """Run the tremor closed loop for every scenario at once (member i = scenarios[i]); return one
-    `loop.Simulation` per member, as `loop.simulate` would for that scenario alone."""
+    `loop.Simulation` per member, as `loop.simulate` would for that scenario alone. A member's recording,
+    references and estimator outputs (T, 1, ...) are views of its column of the batch's (T, B, ...) arrays
+    (no copies: traces copy what they keep)."""
     from orthosim.control import make_controller
+    from orthosim.control.desired import desired_pressures
     from orthosim.control.suppression import CancelGains, StiffnessProfile, Suppressor
     from orthosim.sims.reference import OnlineReferenceTable
 
@@ -165,12 +221,11 @@ def simulate_batch(scenarios: Sequence[Scenario], *, nthread: int = 0,
     times = tick_times(s0)
     dt = s0.control_dt_s
     geometry = ArmGeometry.from_model(model, plant)
+    # per member (angle (T,), velocity (T,), torque, frequency (T, 1), wearer_ctrl (T, 1, 3)), kept for its
+    # WearerRun; the loop needs the commands of the whole batch
     members = [make_wearer(s, times, geometry, 1) for s in scenarios]
-    angle = np.stack([m[0] for m in members], axis=1)  # (T, B)
-    velocity = np.stack([m[1] for m in members], axis=1)
-    torque = np.concatenate([m[2] for m in members], axis=1)
-    freq = np.concatenate([m[3] for m in members], axis=1)
-    ctrl = np.ascontiguousarray(np.concatenate([m[4] for m in members], axis=1))  # (T, B, 3)
+    angle0 = np.array([m[0][0] for m in members])  # (B,) the voluntary target at the first tick
+    ctrl = np.concatenate([m[4] for m in members], axis=1)  # (T, B, 3)
     vent = s0.orthosis_mode == "off"
 
     _, estimation = _wearer_modules()
@@ -188,35 +243,33 @@ def simulate_batch(scenarios: Sequence[Scenario], *, nthread: int = 0,
     if vent:
         gauge = np.zeros((b, 2))
     else:
-        x0 = geometry.xp_from_wrist(angle[0])
-        gauge = np.stack([desired_mean_pressures(params, 0.0, float(base_k[i]), float(x0[i]))
-                          - params.supply.atm_pressure for i in range(b)])
+        x0 = geometry.xp_from_wrist(angle0)
+        # eq. 17 at the references' means, as `loop.desired_mean_pressures` member by member
+        gauge = np.asarray(desired_pressures(params, 0.0, base_k, x0).pressure_pa) - params.supply.atm_pressure
         controller.reset(b)
         suppressor.reset(b)
     estimator.reset(b)
-    plant.reset(float(times[0]) if len(times) else 0.0, gauge, angle[0].copy(), ctrl[0], model.qpos0.copy())
+    plant.reset(float(times[0]) if len(times) else 0.0, gauge, angle0, ctrl[0], model.qpos0.copy())
     rec, (wrist_meas, est_x, est_f, est_a) = run_tremor_loop(
         plant, controller, sensors, estimator, suppressor, refs, ctrl, geometry, nstep, vent=vent,
         progress=progress)
     unstable = np.asarray(rec.unstable, dtype=bool)
+    batch_arrays = [name for name, value in vars(rec).items() if isinstance(value, np.ndarray) and value.ndim >= 2]
     out = []
     for i, s in enumerate(scenarios):
         sl = slice(i, i + 1)
-        r = Recording(rec.n_ticks, 1)
-        for name, value in vars(rec).items():
-            if isinstance(value, np.ndarray) and value.ndim >= 2:
-                setattr(r, name, value[:, sl].copy())
+        r = copy.copy(rec)
+        for name in batch_arrays:
+            setattr(r, name, getattr(rec, name)[:, sl])
         r.time_s = rec.time_s.copy()
         r.unstable = bool(unstable[i])
-        r.plant_time_error_s = rec.plant_time_error_s
-        rf = OnlineReferenceTable(times, 1, mean_force_n=0.0, mean_stiffness_n_m=float(base_k[i]))
+        rf = copy.copy(refs)
         for name in ("force_n", "force_rate_n_s", "force_accel_n_s2", "stiffness_n_m", "stiffness_rate_n_m_s",
                      "stiffness_accel_n_m_s2", "load_position_m"):
-            setattr(rf, name, getattr(refs, name)[:, sl].copy())
+            setattr(rf, name, getattr(refs, name)[:, sl])
+        rf.mean_stiffness_n_m = float(base_k[i])
         sim = Simulation(r, rf, params, model, nstep, s, None)
-        sim.wearer = WearerRun(angle[:, i].copy(), velocity[:, i].copy(), torque[:, sl].copy(),
-                               freq[:, sl].copy(), ctrl[:, sl].copy(), geometry, wrist_meas[:, sl].copy(),
-                               est_x[:, sl].copy(), est_f[:, sl].copy(), est_a[:, sl].copy())
+        sim.wearer = WearerRun(*members[i], geometry, wrist_meas[:, sl], est_x[:, sl], est_f[:, sl], est_a[:, sl])
         out.append(sim)
     return out
 

@@ -275,17 +275,14 @@ def ou_process(times_s: np.ndarray, sigma: float, correlation_s: float, normals:
         x[...] = 0.0
         return x
     dt = np.diff(times_s)
-    a = np.exp(-dt / correlation_s)
+    uniform = dt.size and np.max(np.abs(dt - dt[0])) <= 1e-9 * abs(dt[0])
+    a = np.exp(-(dt[:1] if uniform else dt) / correlation_s)
     gain = sigma * np.sqrt(1.0 - a * a)
-    x0 = sigma * normals[0]
-    if dt.size and np.allclose(dt, dt[0], rtol=1e-9, atol=0):
+    x[0] = sigma * normals[0]
+    if uniform:
         # uniform ticks: one IIR filter call, x_k = a·x_{k−1} + g·n_k
-        x[0] = x0
-        if dt.size:
-            x[1:] = scipy.signal.lfilter([gain[0]], [1.0, -a[0]], normals[1:], axis=0,
-                                         zi=(a[0] * x0)[None, ...])[0]
+        x[1:] = scipy.signal.lfilter([gain[0]], [1.0, -a[0]], normals[1:], axis=0, zi=(a[0] * x[0])[None, ...])[0]
         return x
-    x[0] = x0
     for k in range(1, len(times_s)):  # non-uniform ticks
         x[k] = a[k - 1] * x[k - 1] + gain[k - 1] * normals[k]
     return x

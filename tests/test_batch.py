@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from orthosim.control.sensors import SensorConfig, SensorSuite
 from orthosim.sims.api import run_scenario, simulation_traces
-from orthosim.sims.batch import simulate_batch, run_batch, check_batchable
+from orthosim.sims.batch import MemberSeededSensors, simulate_batch, run_batch, check_batchable
 from orthosim.sims.loop import simulate
 from orthosim.sims.scenario import ScenarioError, load_scenario
 
@@ -62,3 +63,19 @@ def test_batch_refuses_members_that_cannot_share_a_loop():
     b = load_scenario("tremor-severe", SHORT + ["orthosis.estimator=bandpass"])
     with pytest.raises(ScenarioError, match="estimator"):
         check_batchable([a, b])
+
+
+def test_member_seeded_sensors_draw_each_members_single_run_stream():
+    """Member b's noise, block after block, is what `SensorSuite(seed=seeds[b])` draws (more members than
+    one drawing chunk, blocks shorter than the run)."""
+    config = SensorConfig(noise_block=7)
+    seeds = list(range(40, 59))
+    batch = MemberSeededSensors(config, 5e-4, seeds)
+    singles = [SensorSuite(config, 5e-4, 1, seed) for seed in seeds]
+    p_true, x_true = np.full((len(seeds), 2), 2e5), np.zeros(len(seeds))
+    for k in range(20):
+        m = batch.measure(k * 5e-4, p_true, x_true)
+        for i, single in enumerate(singles):
+            s = single.measure(k * 5e-4, p_true[:1], x_true[:1])
+            np.testing.assert_array_equal(m.pressure_pa[i], s.pressure_pa[0])
+            assert m.position_m[i] == s.position_m[0]

@@ -114,6 +114,42 @@ def test_stiffness_request_is_clipped_to_what_the_chambers_reach():
     assert sup.clipped[0]
 
 
+@pytest.mark.parametrize("strategy", ["cancel", "stiffness", "cancel+stiffness"])
+def test_per_member_gains_give_each_member_its_single_run(strategy):
+    """A batch with one profile and one set of gains per member (constant and scheduled, with and without
+    the speed schedule, different cutoffs) computes, member by member, the bits of single runs."""
+    profiles = [StiffnessProfile(),
+                StiffnessProfile(kind="scheduled", stiffness_n_per_mm=0.5, per_tremor_deg_n_per_mm=0.4,
+                                 voluntary_speed_deg_s=30.0),
+                StiffnessProfile(kind="scheduled", min_stiffness_n_per_mm=0.2, max_stiffness_n_per_mm=0.6,
+                                 per_tremor_deg_n_per_mm=2.0, lowpass_hz=2.2, velocity_lowpass_hz=30.0),
+                StiffnessProfile(stiffness_n_per_mm=5.0, damping_n_s_per_m=100.0, max_force_n=40.0)]
+    cancels = [CancelGains(), CancelGains(stiffness_gain_n_per_mm=2.0, damping_n_s_per_m=900.0, max_force_n=10.0),
+               CancelGains(stiffness_n_per_mm=3.0), CancelGains(max_force_n=2.0)]
+    n, b = 600, len(profiles)
+    t = np.arange(n) * DT
+    rng = np.random.default_rng(1)
+    x = 0.01 * np.sin(2 * math.pi * 0.4 * t)[:, None] * np.arange(1, b + 1) / b \
+        + 0.002 * np.sin(2 * math.pi * 6 * t)[:, None] + 1e-5 * rng.standard_normal((n, b))
+    v = np.gradient(x, DT, axis=0)
+    tremor = 0.002 * np.sin(2 * math.pi * 6 * t - 0.3)[:, None] * np.ones(b)
+    arm = 0.03 + 0.001 * np.arange(b)
+
+    def run(sup, cols):
+        rows = []
+        for k in range(n):
+            m = Measurement(0.0, np.full((len(cols), 2), 2e5), x[k, cols], v[k, cols], np.zeros(len(cols)))
+            r = sup.step(m, tremor[k, cols], np.abs(tremor[k, cols]) + 1e-3, arm[cols])
+            rows.append([r.force_n, r.force_rate_n_s, r.stiffness_n_m, r.stiffness_rate_n_m_s, sup.clipped])
+        return np.array(rows, dtype=float)
+
+    batch = run(Suppressor(strategy, PARAMS, DT, b, profile=profiles, cancel=cancels), np.arange(b))
+    for i in range(b):
+        single = run(Suppressor(strategy, PARAMS, DT, profile=profiles[i], cancel=cancels[i]), np.array([i]))
+        np.testing.assert_array_equal(batch[:, :, i], single[:, :, 0])
+    assert np.ptp(batch[:, 0], axis=0).min() > 0  # every member asked for a force
+
+
 @pytest.mark.parametrize("kwargs, named", [
     ({"kind": "ramp"}, "kind"),
     ({"damping_n_s_per_m": -1.0}, "damping_n_s_per_m"),

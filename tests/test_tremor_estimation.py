@@ -60,13 +60,27 @@ def test_locks_within_documented_time(kind, synthetic):
         assert resid < RESIDUAL[kind], f"{kind} at {F0[m]} Hz: residual {resid:.2f}"
 
 
-@pytest.mark.parametrize("kind", KINDS)
-def test_batch_of_identical_inputs_equals_single(kind, synthetic):
+@pytest.mark.parametrize("kind, options", [(k, {}) for k in KINDS] + [
+    ("wflc", {"highpass_order": 6, "lowpass_order": 4, "harmonics": 2}),  # an 8-state front end, 2 harmonics
+    ("bandpass", {"highpass_order": 5, "lowpass_order": 3})])
+def test_batch_of_identical_inputs_equals_single(kind, options, synthetic):
+    """Member b computes the bits it computes alone (sims/batch.py relies on it)."""
     _, x, _ = synthetic
-    single = run(kind, x[:3000, 1:2])
-    batch = run(kind, np.repeat(x[:3000, 1:2], 4, axis=1))
+    single = run(kind, x[:3000, 1:2], **options)
+    batch = run(kind, np.repeat(x[:3000, 1:2], 4, axis=1), **options)
     for m in range(4):
-        np.testing.assert_allclose(batch[:, :, m], single[:, :, 0], rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(batch[:, :, m], single[:, :, 0])
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_member_with_nan_input_does_not_disturb_the_others(kind, synthetic):
+    _, x, _ = synthetic
+    x = np.repeat(x[:1200, 1:2], 2, axis=1)
+    x[600:, 1] = np.nan
+    tr, f, a = run(kind, x)
+    single = run(kind, x[:, :1])
+    np.testing.assert_array_equal(np.stack([tr, f, a])[:, :, 0], single[:, :, 0])
+    assert np.isnan(tr[-1, 1])
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -9,6 +9,7 @@ from orthosim.sims.wearer import (
     DATA_DIR,
     TremorConfig,
     VoluntaryConfig,
+    ou_process,
     tremor_torque,
     voluntary_trajectory,
 )
@@ -46,6 +47,22 @@ def test_drift_stays_within_limit_and_modulates():
     assert np.all(np.abs(dev) <= 1.2 + 1e-12)
     assert dev.std() > 0.3  # it does drift
     assert np.all(sig.amplitude_nm >= 0) and sig.amplitude_nm.std() > 0.01
+
+
+@pytest.mark.parametrize("times", [np.arange(400) * DT, np.cumsum(np.linspace(1e-4, 1e-3, 400))],
+                         ids=["uniform", "non-uniform"])
+def test_ou_process_is_the_exact_discretisation(times):
+    """x_k = a_k·x_{k−1} + σ·√(1 − a_k²)·n_k with a_k = exp(−Δt_k/τ), x_0 = σ·n_0 (the IIR filter on uniform
+    ticks, the loop otherwise), for every column."""
+    sigma, tau = 0.7, 0.05
+    normals = np.random.default_rng(2).standard_normal((len(times), 3))
+    x = ou_process(times, sigma, tau, normals)
+    expected = np.empty_like(normals)
+    expected[0] = sigma * normals[0]
+    for k in range(1, len(times)):
+        a = np.exp(-(times[k] - times[k - 1]) / tau)
+        expected[k] = a * expected[k - 1] + sigma * np.sqrt(1 - a * a) * normals[k]
+    np.testing.assert_allclose(x, expected, rtol=1e-12, atol=1e-12)
 
 
 def test_seed_repeats_and_members_independent():
