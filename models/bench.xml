@@ -8,7 +8,10 @@
 
   <!-- One step per 2 kHz control tick; the plugin integrates the stiff chamber states itself (ROS2
        sub-steps, act_integrator below): docs/pneumatic.md, "Integrator and timestep". -->
-  <option timestep="5e-4" integrator="implicitfast"/>
+  <option timestep="5e-4" integrator="implicitfast">
+    <!-- every geom is visual (contype = conaffinity = 0): skip collision detection altogether -->
+    <flag contact="disable"/>
+  </option>
 
   <extension>
     <plugin plugin="orthosim.pneumatic">

@@ -17,7 +17,10 @@
   <!-- Gravity on (MuJoCo's default 0 0 -9.81). Timestep, integrator and the plugin's own integration of
        the chambers as the bench: one step per 2 kHz control tick (docs/pneumatic.md, "Integrator and
        timestep"). -->
-  <option timestep="5e-4" integrator="implicitfast"/>
+  <option timestep="5e-4" integrator="implicitfast">
+    <!-- every geom is visual (contype = conaffinity = 0): skip collision detection altogether -->
+    <flag contact="disable"/>
+  </option>
 
   <extension>
     <plugin plugin="orthosim.pneumatic">
