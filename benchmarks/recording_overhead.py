@@ -1,75 +1,85 @@
-"""What writing the Rerun recording adds to the wall time of a 10 s paper-fig4 run (target: < 10 %).
+"""What writing the Rerun recording adds to the wall time of a 10 s paper-fig4 run, measured in one run.
 
-One run, measured in that run: `run_scenario("paper-fig4", duration_s=10, rrd=False)` with a
-`PoseSampler` hooked into the loop at the stage the loop reads the tick's state (`MujocoPlant.read`,
-after mj_step + mj_fwdPosition), exactly where the loop calls it once wired. Then, from the same run:
+Whole `run_scenario("paper-fig4", duration_s=10, out_dir=DIR)` calls — what `orthosim run` does — with
+`rrd=True` and `rrd=False`, alternated (one warm-up pair not counted, then `--repeats` pairs); the
+minimum of each is the figure least disturbed by other load on this shared 2-core machine:
 
-- sampler cost: `maybe_record` replayed for the run's number of ticks on the final MjData (the same
-  per-call work as in the loop: an integer countdown, and every `every`-th call a copy);
-- import cost: the first `import rerun` (pyarrow and the native bindings), which only recording needs;
-- write cost: `write_recording` of the run's traces and the sampled poses to `recording.rrd`;
+    ratio = min wall(rrd=True) / min wall(rrd=False) − 1        (target < 10 %)
 
-ratio = (sampler + import + write) / (run wall time − sampler), i.e. recording time over the run without it.
+The rrd=True wall time holds everything the recording costs the caller: pose sampling in the loop,
+starting the writer process (`sims/recording_writer.py`), handing the traces and poses over, and waiting
+for the writer at the end. The breakdown lines come from the fastest rrd=True run: what the parent paid,
+and the writer process's timeline (it imports rerun and warms up while the parent simulates, then logs
+and saves once the data arrive, while the parent writes traces.csv).
 
-    python benchmarks/recording_overhead.py [--duration 10] [--display-rate 100] [--end-to-end]
+    python benchmarks/recording_overhead.py [--duration 10] [--repeats 5]
 
-`--end-to-end` also times two whole `run_scenario` calls, rrd=True and rrd=False, once
-`run_scenario` writes DIR/recording.rrd itself (the loop engineer's wiring); until then it says so.
 The measurement is `orthosim.sims.perf.recording_overhead` (also in `orthosim bench`).
 """
 
 from __future__ import annotations
 
 import argparse
-import tempfile
-import time
-from pathlib import Path
 
-from orthosim.sims import recording as R
-from orthosim.sims.api import run_scenario
+from orthosim.sims.perf import RECORDING_REPEATS
 from orthosim.sims.perf import RECORDING_SCENARIO as SCENARIO
 from orthosim.sims.perf import recording_overhead
 
 
-def end_to_end(duration_s: float, tmp: Path) -> None:
-    walls = {}
-    for rrd in (False, True):
-        out = tmp / f"e2e-{rrd}"
-        t0 = time.perf_counter()
-        run_scenario(SCENARIO, duration_s=duration_s, out_dir=out, rrd=rrd)
-        walls[rrd] = time.perf_counter() - t0
-        if rrd and not (out / R.RECORDING_FILENAME).is_file():
-            print("end-to-end: run_scenario(rrd=True) wrote no recording.rrd yet (the loop does not "
-                  "call write_recording); skipped")
-            return
-    print(f"end-to-end (two runs, noisier): rrd=True {walls[True]:.2f} s, rrd=False {walls[False]:.2f} s, "
-          f"ratio {walls[True] / walls[False] - 1:+.1%}")
+def _ms(seconds: float | None) -> str:
+    return "n/a" if seconds is None else f"{seconds * 1e3:.1f} ms"
+
+
+def _s(seconds: float | None) -> str:
+    return "n/a" if seconds is None else f"{seconds:.3f} s"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds (default 10)")
-    ap.add_argument("--display-rate", type=float, default=R.DEFAULT_DISPLAY_RATE_HZ,
-                    help="3D frame rate, Hz (default %(default)s)")
-    ap.add_argument("--end-to-end", action="store_true", help="also time rrd=True vs rrd=False runs")
+    ap.add_argument("--repeats", type=int, default=RECORDING_REPEATS,
+                    help="counted pairs of runs (default %(default)s)")
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        r = recording_overhead(args.duration, args.display_rate, tmp)
-        n_ticks, sampler, model, cols = r["n_ticks"], r["sampler"], r["model"], r["columns"]
-        t_sample, t_import, t_write, size_mb = r["sample_s"], r["import_s"], r["write_s"], r["size_mb"]
-        base, ratio = r["base_s"], r["ratio"]
-        print(f"{SCENARIO}, {args.duration:g} s (+ settle), {n_ticks} ticks, {cols} signal columns, "
-              f"{sampler.n} 3D frames at {sampler.display_rate_hz:.1f} Hz, {model.nbody} bodies")
-        print(f"run wall time without recording: {base:.3f} s")
-        print(f"pose sampling in the loop:        {t_sample * 1e3:.1f} ms "
-              f"({t_sample / n_ticks * 1e6:.2f} µs per tick)")
-        print(f"import rerun (first time):        {t_import * 1e3:.1f} ms")
-        print(f"write_recording:                  {t_write * 1e3:.1f} ms ({size_mb:.2f} MB)")
-        print(f"recording overhead ratio: {ratio:.4f} ({ratio:.2%} of the run; target < 10 %) "
-              f"-> {'PASS' if ratio < 0.10 else 'FAIL'}")
-        if args.end_to_end:
-            end_to_end(args.duration, tmp)
+    r = recording_overhead(args.duration, args.repeats)
+    n_ticks, model, st = r["n_ticks"], r["model"], r["stats"]
+    child = st.get("child") or {}
+    write = child.get("write") or {}
+    print(f"{SCENARIO}, {args.duration:g} s (+ settle): {n_ticks} ticks, {r['columns']} signal columns, "
+          f"{r['frames']} 3D frames at {r['sampler'].display_rate_hz:.1f} Hz, {model.nbody} bodies; "
+          f"{r['repeats']} alternating pairs of whole run_scenario calls (out_dir, traces.csv, metrics.json) "
+          f"after a warm-up pair")
+    for rrd, key in ((False, "without"), (True, "with")):
+        walls, loops = r[f"walls_{key}"], r[f"loops_{key}"]
+        print(f"run_scenario rrd={str(rrd):<5}: min {min(walls):.3f} s  (all: "
+              + " ".join(f"{w:.3f}" for w in walls) + "; of which simulate: "
+              + " ".join(f"{x:.3f}" for x in loops) + ")")
+    ratio = r["ratio"]
+    print(f"recording overhead ratio: {ratio:.4f} ({ratio:.2%} of the run; target < 10 %) "
+          f"-> {'PASS' if ratio < 0.10 else 'FAIL'}")
+    if r["other_cores"] is not None:
+        print(f"other processes on this machine kept {r['other_cores']:.2f} of its {r['cpu_count']} cores "
+              f"busy on average meanwhile" + ("" if r["other_cores"] < 0.2 else
+                                              " (the figures above are disturbed: run again when it is quiet)"))
+    print(f"what the run pays for the recording (fastest rrd=True run; writer: {r['mode']}"
+          + (f", {st['fallback_reason']}" if st.get("fallback_reason") else "") + "):")
+    print(f"  pose sampling in the loop:        {_ms(r['sample_s'])} "
+          f"({r['sample_s'] / n_ticks * 1e6:.2f} µs per tick, replayed)")
+    print(f"  starting the writer process:      {_ms(st.get('start_s'))}")
+    print(f"  hand-over (model, traces, poses): {_ms(st.get('hand_over_s'))} in the run's thread at "
+          f"{_s(st.get('hand_over_at_s'))}; the sender thread took {_ms(st.get('send_s'))} alongside")
+    print(f"  waiting for the writer at the end: {_ms(st.get('wait_s'))} (from {_s(st.get('finish_at_s'))})")
+    loop_with, loop_without = min(r["loops_with"]), min(r["loops_without"])
+    print(f"  the loop itself (simulate, min):  {loop_with:.3f} s vs {loop_without:.3f} s without "
+          f"({(loop_with - loop_without) * 1e3:+.0f} ms: pose sampling, and the writer process computing on "
+          f"the other core at the same time)")
+    if r["mode"] == "child":
+        print(f"the writer process (times from its start): orthosim imported at {_s(child.get('hello_at_s'))}; "
+              f"ready at {_s(child.get('ready_at_s'))} (import rerun {_ms(child.get('import_s'))}, warm-up "
+              f"{_ms(child.get('warm_up_s'))}: {' + '.join(child.get('warm_up') or ['failed'])}); data in at {_s(child.get('data_at_s'))}; file complete at "
+              f"{_s(child.get('done_at_s'))}; {child.get('cpu_s', float('nan')):.2f} s of CPU in all")
+    stages = ", ".join(f"{k} {_ms(v)}" for k, v in write.items())
+    print(f"  write_recording after the hand-over: {_ms(r['write_s'] or sum(write.values()))} ({stages}); "
+          f"recording.rrd {r['size_mb']:.2f} MB")
 
 
 if __name__ == "__main__":

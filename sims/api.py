@@ -109,15 +109,34 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
     callback = progress if callable(progress) else (
         ProgressBar(scenario.name, scenario.settle_s + scenario.duration_s) if progress else None)
 
+    record_rrd = rrd and out_dir is not None
+    recording = None
+    if record_rrd:  # the writer process imports rerun while we simulate (sims/recording_writer.py)
+        from orthosim.sims import recording_writer
+
+        recording = recording_writer.start_recording(Path(out_dir) / "recording.rrd",
+                                                     scenario_name=scenario.name, seed=scenario.seed)
+    try:
+        return _run(scenario, out_dir, controller, sensors, callback, progress, baseline, recording)
+    except BaseException:
+        if recording is not None:
+            recording.abort()  # no recording.rrd from a run that failed or was interrupted
+        raise
+
+
+def _run(scenario, out_dir, controller, sensors, callback, progress, baseline, recording) -> RunResult:
+    """run_scenario's body once the recording (if any) has been started."""
     base_traces, base_source, base_result = None, None, None
     if scenario.has_wearer:
         base_traces, base_source, base_result = _baseline(scenario, baseline, out_dir, progress)
 
     t0 = time.perf_counter()
-    record_rrd = rrd and out_dir is not None
-    sim = simulate(scenario, controller=controller, sensors=sensors, progress=callback, poses=record_rrd)
+    sim = simulate(scenario, controller=controller, sensors=sensors, progress=callback,
+                   poses=recording is not None)
     wall = time.perf_counter() - t0
     traces = simulation_traces(sim)
+    if recording is not None:  # the writer logs and saves while we compute metrics and write traces.csv
+        recording.hand_over(sim.model, traces, sim.poses)
     metrics = run_metrics(traces, scenario, stable=not sim.recording.unstable, baseline_traces=base_traces,
                           baseline_source=base_source,
                           baseline_metrics=None if base_result is None else base_result.metrics)
@@ -149,11 +168,14 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
         if base_result is not None and base_result.out_dir is not None and str(base_source).startswith("auto"):
             _write_outputs(base_result.out_dir, base_result.traces, base_result.metrics)
         _write_outputs(out, traces, metrics)
-        if record_rrd:
-            from orthosim.sims.recording import write_recording
+        if recording is not None:  # returns once recording.rrd is complete (renamed from .partial)
+            from orthosim.sims.loop import RunError
+            from orthosim.sims.recording_writer import RecordingError
 
-            write_recording(out / "recording.rrd", sim.model, traces, sim.poses,
-                            scenario_name=scenario.name, seed=scenario.seed)
+            try:
+                recording.finish()
+            except RecordingError as exc:
+                raise RunError(str(exc)) from exc
     return RunResult(traces, metrics, scenario, out)
 
 

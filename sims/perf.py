@@ -155,40 +155,11 @@ def closed_loop(duration_s: float = 20.0, scenario_name: str = "paper-fig4") -> 
 RECORDING_SCENARIO = "paper-fig4"
 
 
-def hooked_run(duration_s: float, display_rate_hz: float, out_dir: Path, scenario_name: str = RECORDING_SCENARIO):
-    """run_scenario (rrd=False) with a PoseSampler fed by MujocoPlant.read, where the loop reads the
-    tick's state. Returns (result, wall time, sampler, model, data)."""
-    from orthosim.sims import loop as loop_mod
-    from orthosim.sims import recording as R
-    from orthosim.sims.api import run_scenario
-    from orthosim.sims.scenario import load_scenario
-
-    holder: dict = {}
-    original_init, original_read = loop_mod.MujocoPlant.__init__, loop_mod.MujocoPlant.read
-
-    def init(self, model):
-        original_init(self, model)
-        holder["sampler"] = R.PoseSampler(model, display_rate_hz, holder["rate"])
-        holder["model"], holder["data"] = model, self.data
-
-    def read(self):
-        d = self.data
-        holder["sampler"].maybe_record(d.time, d)
-        return original_read(self)
-
-    holder["rate"] = load_scenario(scenario_name).control_rate_hz
-    loop_mod.MujocoPlant.__init__, loop_mod.MujocoPlant.read = init, read
-    try:
-        t0 = time.perf_counter()
-        result = run_scenario(scenario_name, duration_s=duration_s, out_dir=out_dir, rrd=False)
-        wall = time.perf_counter() - t0
-    finally:
-        loop_mod.MujocoPlant.__init__, loop_mod.MujocoPlant.read = original_init, original_read
-    return result, wall, holder["sampler"], holder["model"], holder["data"]
+RECORDING_REPEATS = 8
 
 
 def sampler_cost(sampler, model, data, n_ticks: int) -> float:
-    """Wall time of `maybe_record` replayed n_ticks times on the final MjData (the loop's per-call work)."""
+    """Wall time of `maybe_record` replayed n_ticks times on one MjData (the loop's per-call work)."""
     from orthosim.sims import recording as R
 
     replay = R.PoseSampler(model, sampler.display_rate_hz, sampler.display_rate_hz * sampler.every,
@@ -199,37 +170,99 @@ def sampler_cost(sampler, model, data, n_ticks: int) -> float:
     return time.perf_counter() - t0
 
 
-def recording_overhead(duration_s: float = 10.0, display_rate_hz: float | None = None,
+def _cpu_busy_s() -> float | None:
+    """CPU seconds all processes have used since boot (Linux /proc/stat; None elsewhere)."""
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return (sum(v[:8]) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")  # all but idle and iowait
+
+
+def recording_overhead(duration_s: float = 10.0, repeats: int = RECORDING_REPEATS,
                        tmp: Path | None = None) -> dict:
-    """What the Rerun recording adds to one run, measured in that run: pose sampling, the first
-    `import rerun`, write_recording; ratio = their sum / (run wall time − sampling)."""
+    """What the Rerun recording adds to a run, measured end to end in one invocation.
+
+    Whole `run_scenario(RECORDING_SCENARIO, duration_s, out_dir=…)` calls with rrd=True and rrd=False,
+    alternated: one warm-up pair (not counted), then `repeats` pairs, each pair in alternating order.
+    The minimum of each is the estimate least disturbed by other load on a shared machine;
+    ratio = min(rrd=True) / min(rrd=False) − 1. Everything the recording costs the caller is inside:
+    pose sampling in the loop, starting the writer process, the hand-over, and waiting for it at the end
+    (or the in-process write, if the writer process could not start). The writer's `stats` of the
+    fastest rrd=True run (`recording_writer.ChildRecording`) give the breakdown."""
+    import mujoco
+
+    from orthosim.sims import loop
     from orthosim.sims import recording as R
+    from orthosim.sims import recording_writer as RW
+    from orthosim.sims.api import run_scenario
 
-    if display_rate_hz is None:
-        display_rate_hz = R.DEFAULT_DISPLAY_RATE_HZ
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1 (got {repeats!r})")
+    jobs: list = []
+    start = RW.start_recording
+
+    def spy(*args, **kwargs):  # keep each run's recording job, for its stats
+        job = start(*args, **kwargs)
+        jobs.append(job)
+        return job
+
+    walls: dict[bool, list[float]] = {True: [], False: []}
+    loops: dict[bool, list[float]] = {True: [], False: []}  # the simulate() part of each wall time
+    runs: list[tuple[float, dict, float]] = []  # rrd=True: (wall, stats, file MB)
+    busy0, own0, t_start = _cpu_busy_s(), sum(os.times()[:2]), time.perf_counter()
     with tempfile.TemporaryDirectory() as own:
-        tmp = Path(tmp if tmp is not None else own)
-        result, wall, sampler, model, data = hooked_run(duration_s, display_rate_hz, tmp)
-        n_ticks = len(result.traces)
-        t_sample = sampler_cost(sampler, model, data, n_ticks)
-        t0 = time.perf_counter()
-        import rerun  # noqa: F401 - first import (pyarrow, native bindings): part of the recording's cost
-
-        t_import = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        path = R.write_recording(tmp / R.RECORDING_FILENAME, model, result.traces, sampler,
-                                 scenario_name=RECORDING_SCENARIO, seed=result.scenario.seed)
-        t_write = time.perf_counter() - t0
-        size_mb = path.stat().st_size / 1e6
-    np.testing.assert_equal(sampler.n, -(-n_ticks // sampler.every))
-    base = wall - t_sample
-    simulated = result.metrics["run"]["simulated_s"]
-    recording = t_sample + t_import + t_write
-    return {"result": result, "n_ticks": n_ticks, "sampler": sampler, "model": model,
-            "columns": sum(1 for c in result.traces.names if c != "time_s"),
-            "wall_s": wall, "base_s": base, "sample_s": t_sample, "import_s": t_import, "write_s": t_write,
-            "size_mb": size_mb, "ratio": recording / base, "simulated_s": simulated,
-            "rtf_without": simulated / base, "rtf_with": simulated / (base + recording)}
+        root = Path(tmp if tmp is not None else own)
+        RW.start_recording = spy
+        try:
+            for k in range(repeats + 1):
+                for rrd in ((True, False) if k % 2 else (False, True)):
+                    out = root / f"run-{k}-{'rrd' if rrd else 'no-rrd'}"
+                    t0 = time.perf_counter()
+                    result = run_scenario(RECORDING_SCENARIO, duration_s=duration_s, out_dir=out, rrd=rrd)
+                    wall = time.perf_counter() - t0
+                    rrd_file = out / R.RECORDING_FILENAME
+                    if rrd_file.exists() != rrd:
+                        raise RuntimeError(f"run_scenario(rrd={rrd}) {'wrote no' if rrd else 'wrote a'} "
+                                           f"{rrd_file}")
+                    if k == 0:
+                        continue  # warm-up pair
+                    walls[rrd].append(wall)
+                    loops[rrd].append(result.metrics["run"]["wall_time_s"])
+                    if rrd:
+                        runs.append((wall, jobs[-1].stats, rrd_file.stat().st_size / 1e6))
+                    else:
+                        base_result = result
+        finally:
+            RW.start_recording = start
+    elapsed = time.perf_counter() - t_start
+    busy1, own1 = _cpu_busy_s(), sum(os.times()[:2])
+    writers = sum((job.stats.get("child") or {}).get("cpu_s", 0.0) for job in jobs)
+    other_cores = (None if busy0 is None or busy1 is None else
+                   max(0.0, (busy1 - busy0) - (own1 - own0) - writers) / elapsed)
+    with_s, without_s = min(walls[True]), min(walls[False])
+    _, stats, size_mb = min(runs, key=lambda r: r[0])
+    scenario = base_result.scenario
+    model = loop.build_model(scenario)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    n_ticks = len(base_result.traces)
+    sampler = R.PoseSampler(model, control_rate_hz=scenario.control_rate_hz, n_ticks=n_ticks)
+    t_sample = sampler_cost(sampler, model, data, n_ticks)
+    child = stats.get("child") or {}
+    simulated = base_result.metrics["run"]["simulated_s"]
+    return {"result": base_result, "n_ticks": n_ticks, "model": model, "sampler": sampler,
+            "frames": -(-n_ticks // sampler.every),
+            "columns": sum(1 for c in base_result.traces.names if c != "time_s"),
+            "repeats": repeats, "walls_with": walls[True], "walls_without": walls[False],
+            "loops_with": loops[True], "loops_without": loops[False],
+            "with_s": with_s, "without_s": without_s, "ratio": with_s / without_s - 1.0,
+            "mode": stats.get("mode"), "stats": stats, "sample_s": t_sample, "size_mb": size_mb,
+            "import_s": child.get("import_s", 0.0), "write_s": child.get("write_s", 0.0),
+            "wait_s": stats.get("wait_s", 0.0), "simulated_s": simulated, "other_cores": other_cores,
+            "cpu_count": os.cpu_count(),
+            "rtf_without": simulated / without_s, "rtf_with": simulated / with_s}
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -7,12 +7,15 @@ A recording holds, on one timeline `time` (a duration, integer nanoseconds, = th
   body entity ``world/<body>`` gets a Transform3D column (its xpos/xquat) at the display rate; the
   cylinder's line of action ``world/tendons/<tendon>`` (a line strip through the tendon's path points)
   coloured and sized by the cylinder force.
-- ``signals/<panel>/<series>`` one Scalars column per traces column at the full control rate, grouped so
-  each panel answers one question (`PANELS`), each series named and coloured (static SeriesLines).
+- ``signals/<panel>`` one Scalars column per panel at the full control rate, one instance per series
+  (the panel's traces columns present in the run, in `PANELS` order), with a static SeriesLines naming
+  and colouring each series; traces columns no panel knows go to ``signals/other/<column>``.
 - a default blueprint (`default_blueprint`): the 3D view beside a grid of the signal panels.
 
 The loop gives (a) the traces table (one row per control tick), (b) body poses sampled at the display
-rate by a `PoseSampler`, (c) the MjModel, and calls `write_recording` once after the run. The file is
+rate by a `PoseSampler`, (c) the MjModel; `write_recording` writes the file from them after the run.
+`orthosim run` calls it in a writer process started with the run (`sims/recording_writer.py`), so that
+importing rerun and writing overlap the simulation; tests and batches call it in-process. The file is
 written to ``<name>.partial`` beside the target and renamed only after the footer is on disk, so a
 crashed or interrupted run never leaves a file with the final name (see `write_recording`).
 
@@ -24,6 +27,7 @@ blueprint fits each, and several files open side by side with ``rerun a.rrd b.rr
 from __future__ import annotations
 
 import os
+import time
 import uuid
 import warnings
 from collections.abc import Mapping
@@ -376,11 +380,12 @@ def log_model_geometry(rec, model: mujoco.MjModel, *, root: str = WORLD) -> list
     return logged
 
 
-def log_body_poses(rec, model: mujoco.MjModel, poses: Poses, *, root: str = WORLD) -> None:
-    """Transform3D columns (translation, quaternion) for every body but the world, one row per frame."""
+def log_body_poses(rec, model: mujoco.MjModel, poses: Poses, *, root: str = WORLD, times=None) -> None:
+    """Transform3D columns (translation, quaternion) for every body but the world, one row per frame.
+    `times`: the frames' `time_column` if already made."""
     import rerun as rr
 
-    times = [time_column(poses.times_s)]
+    times = [time_column(poses.times_s) if times is None else times]
     xyzw = wxyz_to_xyzw(poses.xquat)
     for b in range(1, model.nbody):
         rec.send_columns(body_entity(model, b, root), indexes=times,
@@ -397,28 +402,66 @@ def _force_colors(force: np.ndarray, scale: float) -> np.ndarray:
     return np.column_stack([np.rint(rgb), np.full(len(f), 255)]).astype(np.uint8)
 
 
+def tendon_strips(poses: Poses) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The line of action's strips of every frame, vectorised (no per-frame Python).
+
+    Frame f's path is its first `tendon_npoints[f]` points; a pulley point (wrap_obj −2) is dropped and
+    starts a new branch; branches of fewer than 2 points are dropped; a frame left with no branch gets
+    one degenerate strip (its first point twice, or the origin), so that every frame has a row.
+    Returns (points (M, 3) float32, points per strip (S,), strips per frame (F,)), strips in frame order."""
+    pts = np.asarray(poses.tendon_points, dtype=np.float64)
+    n_frames, n_max = pts.shape[0], pts.shape[1]
+    npts = np.minimum(np.asarray(poses.tendon_npoints, dtype=np.int64), n_max)
+    obj = np.asarray(poses.tendon_obj)
+    valid = np.arange(n_max)[None, :] < npts[:, None]
+    pulley = valid & (obj == -2)
+    group = np.cumsum(pulley, axis=1)
+    f_idx, p_idx = np.nonzero(valid & ~pulley)  # row-major: frame by frame, points in path order
+    key = f_idx * (n_max + 1) + group[f_idx, p_idx]  # one key per (frame, branch)
+    first = np.ones(len(key), dtype=bool)
+    first[1:] = key[1:] != key[:-1]
+    run = np.cumsum(first) - 1
+    run_len = np.bincount(run, minlength=int(first.sum()))
+    run_frame = f_idx[first]
+    keep_run = run_len >= 2
+    keep_pt = keep_run[run]
+    per_frame = np.bincount(run_frame[keep_run], minlength=n_frames)
+    empty = np.flatnonzero(per_frame == 0)
+    first_pt = pts[empty, 0, :] if n_max else np.zeros((len(empty), 3))
+    start = np.where(npts[empty, None] > 0, first_pt, 0.0)  # the degenerate strips' point
+    points = np.concatenate([pts[f_idx[keep_pt], p_idx[keep_pt]], np.repeat(start, 2, axis=0)])
+    point_frame = np.concatenate([f_idx[keep_pt], np.repeat(empty, 2)])
+    lengths = np.concatenate([run_len[keep_run], np.full(len(empty), 2, dtype=np.int64)])
+    strip_frame = np.concatenate([run_frame[keep_run], empty])
+    points = points[np.argsort(point_frame, kind="stable")].astype(np.float32)
+    lengths = lengths[np.argsort(strip_frame, kind="stable")]
+    per_frame[empty] = 1
+    return points, lengths, per_frame
+
+
+def _strips_array(points: np.ndarray, lengths: np.ndarray):
+    """Strips as the Arrow array LineStrips3D takes (list of 3-vectors), built without a Python loop."""
+    import pyarrow as pa
+    from rerun.components import LineStrip3DBatch
+
+    offsets = np.zeros(len(lengths) + 1, dtype=np.int32)
+    np.cumsum(lengths, out=offsets[1:])
+    inner = pa.FixedSizeListArray.from_arrays(pa.array(np.ascontiguousarray(points, np.float32).ravel()), 3)
+    return pa.ListArray.from_arrays(pa.array(offsets), inner).cast(LineStrip3DBatch._ARROW_DATATYPE)
+
+
 def log_tendon(rec, model: mujoco.MjModel, poses: Poses, force_n: np.ndarray | None, *,
-               root: str = WORLD) -> str | None:
-    """The line of action: one line strip per frame through the tendon's path points (split at pulleys),
-    coloured by the force (push red, pull blue) and thickened with |force|. Returns the entity path."""
+               root: str = WORLD, times=None) -> str | None:
+    """The line of action: one line strip per frame through the tendon's path points (split at pulleys,
+    `tendon_strips`), coloured by the force (push red, pull blue) and thickened with |force|. Returns the
+    entity path. `times`: the frames' `time_column` if already made."""
     import rerun as rr
 
     if poses.tendon_points is None or poses.tendon is None or len(poses) == 0:
         return None
     tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, poses.tendon)
     width = float(model.tendon_width[tid]) if tid >= 0 and model.tendon_width[tid] > 0 else 0.003
-    strips, counts = [], []
-    for f in range(len(poses)):
-        n = int(poses.tendon_npoints[f])
-        pts, obj = poses.tendon_points[f, :n], poses.tendon_obj[f, :n]
-        group = np.cumsum(obj == -2)  # a pulley (wrap_obj −2) starts a new branch
-        keep = obj != -2
-        branches = [pts[keep & (group == g)] for g in np.unique(group[keep])]
-        branches = [b for b in branches if len(b) >= 2]
-        if not branches:  # nothing drawable this frame: a degenerate strip keeps one row per frame
-            branches = [np.repeat(pts[:1] if n else np.zeros((1, 3)), 2, axis=0)]
-        strips.extend(branches)
-        counts.append(len(branches))
+    points, lengths, counts = tendon_strips(poses)
     if force_n is None:
         force_n = np.zeros(len(poses))
     force_n = np.asarray(force_n, dtype=np.float64)
@@ -429,8 +472,9 @@ def log_tendon(rec, model: mujoco.MjModel, poses: Poses, force_n: np.ndarray | N
     path = tendon_entity(poses.tendon, root)
     if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "tendons") >= 0:  # keep clear of that body's frame
         path = f"{root}/_tendons/{_part(poses.tendon, 'tendon')}"
-    cols = rr.LineStrips3D.columns(strips=strips, colors=colors, radii=radii.astype(np.float32))
-    rec.send_columns(path, indexes=[time_column(poses.times_s)],
+    cols = rr.LineStrips3D.columns(strips=_strips_array(points, lengths), colors=colors,
+                                   radii=radii.astype(np.float32))
+    rec.send_columns(path, indexes=[time_column(poses.times_s) if times is None else times],
                      columns=cols.partition(counts))
     return path
 
@@ -443,7 +487,7 @@ def log_tendon(rec, model: mujoco.MjModel, poses: Poses, force_n: np.ndarray | N
 class Series:
     column: str  # traces column
     name: str  # legend name
-    color: tuple[int, int, int]
+    color: tuple[int, int, int] | None  # None: the viewer's choice
     width: float = 1.5
     visible: bool = True
 
@@ -497,8 +541,9 @@ PANELS: tuple[Panel, ...] = (
         ("torque", Series("tremor_torque_nm", "tremor torque", _PURPLE, 1.5)),
     )),
     Panel("tremor_estimate", "Tremor estimator: frequency (Hz) and amplitude", (
-        ("frequency_hz", Series("tremor_frequency_hz_est", "frequency estimate (Hz)", _ORANGE, 2.0)),
-        ("amplitude", Series("tremor_amplitude_est", "amplitude estimate", _GREEN, 2.0)),
+        ("frequency_hz", Series("tremor_frequency_estimate_hz", "frequency estimate (Hz)", _ORANGE, 2.0)),
+        ("frequency_true_hz", Series("tremor_frequency_hz", "frequency of the tremor (Hz)", _GREY, 1.0)),
+        ("amplitude", Series("tremor_amplitude_estimate_rad", "amplitude estimate (rad)", _GREEN, 2.0)),
     )),
     Panel("air", "Air drawn from the supply (kg)", (
         ("supply_mass", Series("supply_mass_kg", "net air drawn", _GREEN, 2.0)),
@@ -511,13 +556,43 @@ PANELS: tuple[Panel, ...] = (
 _NOT_SIGNALS = {"time_s"}
 
 
-def signal_entity(panel: str, series: str) -> str:
-    return f"{SIGNALS}/{panel}/{series}"
+def signal_entity(panel: str) -> str:
+    """Entity of a panel's series: ``signals/<panel>`` (one Scalars column, one instance per series)."""
+    return f"{SIGNALS}/{panel}"
 
 
-def signal_columns() -> dict[str, str]:
-    """traces column → entity path of its series, for every column a panel knows."""
-    return {s.column: signal_entity(p.key, name) for p in PANELS for name, s in p.series}
+def other_entity(column: str) -> str:
+    """Entity of a traces column no panel knows: ``signals/other/<column>``."""
+    return f"{SIGNALS}/other/{_part(column, 'column')}"
+
+
+def signal_layout(columns) -> list[tuple[str, Panel | None, list[tuple[str, Series]]]]:
+    """How the traces `columns` (names) are logged: [(entity, panel or None, [(column, series), …])].
+
+    One entity per panel that has at least one of its columns (`PANELS` order), its series in the
+    panel's order, absent columns left out; then one entity per column no panel knows (`other_entity`,
+    a single series named after the column). `time_s` is the time axis, not a signal."""
+    present = set(columns)
+    layout: list[tuple[str, Panel | None, list[tuple[str, Series]]]] = []
+    known = set(_NOT_SIGNALS)
+    for p in PANELS:
+        members = [(s.column, s) for _, s in p.series if s.column in present]
+        known.update(s.column for _, s in p.series)
+        if members:
+            layout.append((signal_entity(p.key), p, members))
+    for col in columns:
+        if col not in known:
+            layout.append((other_entity(col), None, [(col, Series(col, col, None))]))
+    return layout
+
+
+def signal_columns(columns=None) -> dict[str, tuple[str, int]]:
+    """traces column → (entity path, series index in that entity's Scalars) for the traces `columns`
+    (default: every column a panel knows)."""
+    if columns is None:
+        columns = [s.column for p in PANELS for _, s in p.series]
+    return {col: (entity, i) for entity, _, members in signal_layout(columns)
+            for i, (col, _) in enumerate(members)}
 
 
 def joint_unit_of(model: mujoco.MjModel) -> str:
@@ -535,12 +610,7 @@ def _columns(traces: Any) -> dict[str, np.ndarray]:
     raise TypeError(f"traces must be a mapping of column name → array (got {type(traces).__name__})")
 
 
-def log_signals(rec, traces: Mapping[str, np.ndarray]) -> list[str]:
-    """One Scalars column per traces column (full rate) under ``signals/<panel>/<series>``, with a static
-    SeriesLines (name, colour, width, visibility). Columns no panel knows go to ``signals/other/<col>``.
-    Returns the panel keys that got at least one series."""
-    import rerun as rr
-
+def _checked_columns(traces: Any) -> dict[str, np.ndarray]:
     cols = _columns(traces)
     if "time_s" not in cols:
         raise ValueError("traces need a 'time_s' column")
@@ -548,31 +618,33 @@ def log_signals(rec, traces: Mapping[str, np.ndarray]) -> list[str]:
     bad = sorted(k for k, v in cols.items() if len(v) != n)
     if bad:
         raise ValueError(f"trace columns differ in length from time_s ({n}): {bad}")
-    times = [time_column(cols["time_s"])]
-    present, known = [], set()
-    for p in PANELS:
-        got = False
-        for name, s in p.series:
-            known.add(s.column)
-            if s.column not in cols:
-                continue
-            path = signal_entity(p.key, name)
-            rec.log(path, rr.SeriesLines(colors=[s.color], widths=[s.width], names=[s.name],
-                                         visible_series=[s.visible],
-                                         interpolation_mode="StepAfter" if p.step else None),
-                    static=True)
-            rec.send_columns(path, indexes=times,
-                             columns=rr.Scalars.columns(scalars=np.asarray(cols[s.column], dtype=np.float64)))
-            got = True
-        if got:
-            present.append(p.key)
-    for col in cols:
-        if col in known or col in _NOT_SIGNALS:
-            continue
-        path = signal_entity("other", _part(col, "column"))
-        rec.log(path, rr.SeriesLines(names=[col]), static=True)
-        rec.send_columns(path, indexes=times,
-                         columns=rr.Scalars.columns(scalars=np.asarray(cols[col], dtype=np.float64)))
+    return cols
+
+
+def log_signals(rec, traces: Mapping[str, np.ndarray], *, times=None) -> list[str]:
+    """The traces at the full control rate, one entity per panel (`signal_layout`): a Scalars column
+    with one instance per series, sent at once (one `send_columns` per panel), and a static SeriesLines
+    naming, colouring and sizing each series (hidden ones: visible_series false; flags drawn as steps).
+    `times`: the traces' `time_column` if already made. Returns the panel keys that got a series."""
+    import rerun as rr
+
+    cols = _checked_columns(traces)
+    times = [time_column(cols["time_s"]) if times is None else times]
+    present = []
+    for path, panel, members in signal_layout(cols):
+        series = [s for _, s in members]
+        style = dict(names=[s.name for s in series])
+        if panel is not None:
+            style.update(colors=[s.color for s in series], widths=[s.width for s in series],
+                         visible_series=[s.visible for s in series],
+                         interpolation_mode="StepAfter" if panel.step else None)
+            present.append(panel.key)
+        rec.log(path, rr.SeriesLines(**style), static=True)
+        if len(members) == 1:
+            values = np.asarray(cols[members[0][0]], dtype=np.float64)
+        else:  # (T, k): one row per tick, one instance per series
+            values = np.column_stack([np.asarray(cols[c], dtype=np.float64) for c, _ in members])
+        rec.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=values))
     return present
 
 
@@ -625,9 +697,17 @@ def _frame_force(traces: dict[str, np.ndarray], poses: Poses) -> np.ndarray | No
     return np.asarray(traces["force_n"], dtype=np.float64)[idx]
 
 
+def _lap(timings: dict | None, key: str, t0: float) -> float:
+    now = time.perf_counter()
+    if timings is not None:
+        timings[key] = timings.get(key, 0.0) + now - t0
+    return now
+
+
 def write_recording(path: str | Path, model: mujoco.MjModel, traces: Any, poses: Any = None, *,
                     scenario_name: str, seed: int, tendon: str | None = "cylinder",
-                    index: int | None = None, joint_unit: str | None = None) -> Path:
+                    index: int | None = None, joint_unit: str | None = None, commit: bool = True,
+                    timings: dict | None = None) -> Path:
     """Write the run's recording to `path` (e.g. ``DIR/recording.rrd``) and return the path.
 
     model: the MjModel that ran. traces: mapping column → (T,) array (or `sims.traces.Traces`), with
@@ -640,15 +720,19 @@ def write_recording(path: str | Path, model: mujoco.MjModel, traces: Any, poses:
     Atomic: the data go to ``<path>.partial`` in the same folder; after the footer is written
     (`disconnect`) the file is renamed to `path` (`os.replace`). On any exception (including
     KeyboardInterrupt) the partial file is removed and `path` is left as it was. Everything is sent
-    columnar (`send_columns`), once."""
+    columnar (`send_columns`), once. `commit=False` stops before the rename and returns the complete
+    partial file (the recording writer process does this; its parent renames, `commit_recording`).
+    `timings`, a dict, gets the seconds spent per stage (setup, geometry, poses, signals, flush).
+
+    This is the one implementation of the file's content: `orthosim run` calls it in the writer
+    process (`sims/recording_writer.py`), tests and batch recordings in-process."""
     import rerun as rr
 
+    t = time.perf_counter()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = partial_path(path)
-    cols = _columns(traces)
-    if "time_s" not in cols:
-        raise ValueError("traces need a 'time_s' column")
+    cols = _checked_columns(traces)
     poses = _as_poses(poses)
     if poses is None:
         t0 = float(cols["time_s"][0]) if len(cols["time_s"]) else 0.0
@@ -669,13 +753,20 @@ def write_recording(path: str | Path, model: mujoco.MjModel, traces: Any, poses:
                                                    index=-1 if index is None else int(index),
                                                    control_ticks=len(cols["time_s"]),
                                                    display_frames=len(poses)))
+        t = _lap(timings, "setup", t)
         log_model_geometry(rec, model)
-        log_body_poses(rec, model, poses)
-        log_tendon(rec, model, poses, _frame_force(cols, poses))
+        t = _lap(timings, "geometry", t)
+        frame_times = time_column(poses.times_s)
+        log_body_poses(rec, model, poses, times=frame_times)
+        log_tendon(rec, model, poses, _frame_force(cols, poses), times=frame_times)
+        t = _lap(timings, "poses", t)
         log_signals(rec, cols)
+        t = _lap(timings, "signals", t)
         rec.flush()
         rec.disconnect()  # writes the footer and closes the file
-        os.replace(tmp, path)
+        t = _lap(timings, "flush", t)
+        if commit:
+            os.replace(tmp, path)
     except BaseException:
         try:
             rec.disconnect()
@@ -685,10 +776,18 @@ def write_recording(path: str | Path, model: mujoco.MjModel, traces: Any, poses:
             except FileNotFoundError:
                 pass
         raise
+    return path if commit else tmp
+
+
+def commit_recording(path: str | Path) -> Path:
+    """Give a complete ``<path>.partial`` (footer written: `write_recording(..., commit=False)`) its
+    final name `path`, replacing any previous file (`os.replace`: atomic within a folder)."""
+    path = Path(path)
+    os.replace(partial_path(path), path)
     return path
 
 
 __all__ = ["APPLICATION_ID", "PANELS", "PoseSampler", "Poses", "RECORDING_FILENAME", "TIMELINE",
-           "batch_recording_path", "body_entity", "default_blueprint", "geom_entity", "geom_rgba",
-           "log_model_geometry", "partial_path", "recording_id", "signal_columns", "static_poses",
-           "write_recording"]
+           "batch_recording_path", "body_entity", "commit_recording", "default_blueprint", "geom_entity",
+           "geom_rgba", "log_model_geometry", "partial_path", "recording_id", "signal_columns",
+           "signal_layout", "static_poses", "tendon_strips", "write_recording"]

@@ -139,8 +139,23 @@ class Readback:
         return t[order], [values[i] for i in order]
 
     def scalars(self, entity: str) -> tuple[np.ndarray, np.ndarray]:
+        """(times in ns, values (T, k): one column per series of the entity)."""
         t, v = self.temporal(entity, "Scalars:scalars")
-        return t, np.array([row[0] if row[0] is not None else np.nan for row in v], dtype=np.float64)
+        return t, np.array([[np.nan if x is None else x for x in row] for row in v], dtype=np.float64)
+
+    def content(self) -> dict:
+        """entity → component → sorted [(time or None, value)], without row ids and the start time."""
+        out: dict = defaultdict(lambda: defaultdict(list))
+        for entity, batches in self.by_entity.items():
+            for rb in batches:
+                times = rb.column("time").cast("int64").to_pylist() if "time" in rb.schema.names else None
+                for name in rb.schema.names:
+                    if name in ("time", "rerun.controls.RowId", "RecordingInfo:start_time"):
+                        continue
+                    values = rb.column(name).to_pylist()
+                    out[entity][name].extend(zip(times or [None] * len(values), values))
+        return {e: {c: sorted(v, key=lambda tv: -1 if tv[0] is None else tv[0]) for c, v in comps.items()}
+                for e, comps in out.items()}
 
 
 def quat_to_mat(q_xyzw) -> np.ndarray:
@@ -223,17 +238,17 @@ def test_sampler_takes_every_nth_tick_by_integer_count(all_geoms_model):
     assert p.tendon == "cylinder" and p.tendon_npoints[0] == data.ten_wrapnum[0]
 
 
-def test_sampler_skip_is_cheap(all_geoms_model):
-    """Reported, loosely bounded: the per-tick cost the loop pays (budget ~15 µs of Python per tick)."""
+def test_sampler_copies_only_every_nth_tick_into_its_preallocation(all_geoms_model):
+    """What the loop pays per tick is a countdown, and a copy every `every` ticks into arrays sized
+    from n_ticks up front (the cost in µs is the benchmark's, not a test's)."""
     data = mujoco.MjData(all_geoms_model)
     mujoco.mj_forward(all_geoms_model, data)
     s = R.PoseSampler(all_geoms_model, 100.0, 2000.0, n_ticks=40000)
-    t0 = time.perf_counter()
+    buffers = s._xpos
     for k in range(40000):
-        s.maybe_record(0.0, data)
-    per_tick_us = (time.perf_counter() - t0) / 40000 * 1e6
-    print(f"PoseSampler.maybe_record: {per_tick_us:.2f} µs per tick on average (1 in {s.every} copies)")
-    assert per_tick_us < 5.0
+        s.maybe_record(k * 5e-4, data)
+    assert s.every == 20 and s.n == 2000 and s._xpos is buffers  # never reallocated
+    np.testing.assert_array_equal(s.poses().times_s, np.arange(2000) * 20 * 5e-4)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -331,8 +346,65 @@ def test_tendon_line_of_action_follows_wrap_points_and_force(all_geoms_model, al
             assert b > r
 
 
+def reference_strips(poses):
+    """The line of action's strips frame by frame, as a direct reading of the rule (pulleys split the
+    path, branches of < 2 points dropped, a frame with none gets its first point twice)."""
+    strips, counts = [], []
+    for f in range(len(poses)):
+        n = int(poses.tendon_npoints[f])
+        pts, obj = poses.tendon_points[f, :n], poses.tendon_obj[f, :n]
+        branches, current = [], []
+        for p, o in zip(pts, obj):
+            if o == -2:
+                branches.append(current)
+                current = []
+            else:
+                current.append(p)
+        branches.append(current)
+        branches = [np.array(b) for b in branches if len(b) >= 2]
+        if not branches:
+            branches = [np.repeat(pts[:1] if n else np.zeros((1, 3)), 2, axis=0)]
+        strips.extend(branches)
+        counts.append(len(branches))
+    return strips, counts
+
+
+def test_tendon_strips_split_at_pulleys_like_the_rule():
+    rng = np.random.default_rng(3)
+    frames, p_max = 300, 7
+    npts = rng.integers(0, p_max + 1, frames)
+    obj = np.where(rng.random((frames, p_max)) < 0.25, -2, rng.integers(-1, 3, (frames, p_max)))
+    poses = R.Poses(np.arange(frames) * 0.01, np.zeros((frames, 1, 3)), np.zeros((frames, 1, 4)),
+                    rng.normal(size=(frames, p_max, 3)), npts, obj, None, "cylinder")
+    points, lengths, per_frame = R.tendon_strips(poses)
+    strips, counts = reference_strips(poses)
+    np.testing.assert_array_equal(per_frame, counts)
+    np.testing.assert_array_equal(lengths, [len(s) for s in strips])
+    np.testing.assert_allclose(points, np.concatenate(strips).astype(np.float32))
+    assert (per_frame >= 1).all() and {0, p_max} <= set(npts.tolist())  # empty and full frames covered
+
+
 # ----------------------------------------------------------------------------------------------------
 # signals, blueprint, file integrity
+
+
+def check_signals_equal_traces(rb: Readback, csv, exact=None) -> int:
+    """Every traces.csv column but time_s is one series of its panel's entity, equal to the CSV to
+    float32 (the CSV holds 10 significant digits) and, given `exact` traces, equal to them exactly;
+    each entity's SeriesLines names exactly its series. Returns the number of columns checked."""
+    mapping = R.signal_columns(csv.names)
+    assert set(mapping) == set(csv.names) - {"time_s"}
+    expected_t = R._ns(csv["time_s"])
+    for entity, panel, members in R.signal_layout(csv.names):
+        assert rb.static("/" + entity, "SeriesLines:names") == [s.name for _, s in members]
+    for column, (entity, i) in mapping.items():
+        t, v = rb.scalars("/" + entity)
+        np.testing.assert_allclose(t, expected_t, atol=1)  # CSV time printed to 10 digits: ≤ 1 ns
+        np.testing.assert_allclose(v[:, i].astype(np.float32), csv[column].astype(np.float32), rtol=2e-7,
+                                   atol=1e-30, equal_nan=True, err_msg=column)
+        if exact is not None:
+            np.testing.assert_array_equal(v[:, i], np.asarray(exact[column], dtype=np.float64))
+    return len(mapping)
 
 
 def test_signals_equal_traces_csv_columns(tmp_path):
@@ -346,27 +418,30 @@ def test_signals_equal_traces_csv_columns(tmp_path):
                              scenario_name="paper-fig4", seed=result.scenario.seed)
     csv = Traces.read_csv(tmp_path / "traces.csv")
     rb = Readback(path)
-    mapping = R.signal_columns()
-    expected_t = R._ns(csv["time_s"])
-    checked = 0
-    for column, entity in mapping.items():
-        if column not in csv:
-            assert "/" + entity not in rb.entities(), f"{entity} logged without a {column} column"
-            continue
-        t, v = rb.scalars("/" + entity)
-        np.testing.assert_allclose(t, expected_t, atol=1)  # CSV time printed to 10 digits: ≤ 1 ns
-        # traces.csv holds 10 significant digits; the recording the exact float64 → float32 precision
-        np.testing.assert_allclose(v.astype(np.float32), csv[column].astype(np.float32), rtol=2e-7,
-                                   atol=1e-30, equal_nan=True, err_msg=column)
-        np.testing.assert_array_equal(v, np.asarray(result.traces[column], dtype=np.float64))  # exact
-        checked += 1
-    assert checked >= 20
-    # the series carry names and colours
-    assert rb.static("/signals/force/actual", "SeriesLines:names") == ["F actual"]
-    assert rb.static("/signals/pressure/a_desired", "SeriesLines:names") == ["P_a desired"]
+    assert check_signals_equal_traces(rb, csv, exact=result.traces) >= 20
+    # one entity per panel, its series in the panel's order; columns no panel knows under other/
+    signals = {e for e in rb.entities() if e.startswith("/signals/")}
+    assert signals == {"/" + e for e, _, _ in R.signal_layout(csv.names)}
+    assert {"/signals/force", "/signals/pressure", "/signals/other/joint_velocity_rad_s"} <= signals
+    assert rb.static("/signals/force", "SeriesLines:names") == ["F actual", "F desired"]
+    assert rb.static("/signals/pressure", "SeriesLines:visible_series") == [True] * 4 + [False] * 2
     # the bench is a slide: the joint panel says m
     bp = blueprint_view_names(path)
     assert "Joint: angle vs voluntary target (m)" in bp
+
+
+def test_wearer_runs_fill_the_tremor_panels():
+    """The panels name the columns a wearer run really has (the estimator's outputs among them)."""
+    from orthosim.sims.api import run_scenario
+
+    try:
+        result = run_scenario("tremor-severe", duration_s=3.0, baseline="none", rrd=False)
+    except Exception as exc:  # noqa: BLE001 - plugin not built/installed
+        pytest.skip(f"tremor scenario does not run here: {exc}")
+    layout = {entity: [c for c, _ in members] for entity, _, members in R.signal_layout(result.traces.names)}
+    assert layout["signals/tremor_estimate"] == ["tremor_frequency_estimate_hz", "tremor_frequency_hz",
+                                                 "tremor_amplitude_estimate_rad"]
+    assert layout["signals/tremor"] == ["tremor_torque_nm"]
 
 
 def blueprint_view_names(path: Path) -> set[str]:
@@ -400,12 +475,17 @@ def test_blueprint_is_embedded_with_3d_view_and_panels(all_geoms_recording):
 def test_missing_optional_columns_give_no_series_and_extras_go_to_other(all_geoms_model, tmp_path):
     t = np.arange(10) * 1e-3
     traces = {"time_s": t, "force_n": t, "clipped": (t > 0.005).astype(float),
-              "tremor_frequency_hz_est": np.full(10, 5.0), "my_extra": t * 2}
+              "tremor_frequency_estimate_hz": np.full(10, 5.0), "my_extra": t * 2}
     path = R.write_recording(tmp_path / "r.rrd", all_geoms_model, traces, scenario_name="s", seed=0)
-    ents = Readback(path).entities()
-    assert {"/signals/force/actual", "/signals/clipped/flag", "/signals/tremor_estimate/frequency_hz",
-            "/signals/other/my_extra"} <= ents
-    assert "/signals/tremor_estimate/amplitude" not in ents and "/signals/force/desired" not in ents
+    rb = Readback(path)
+    ents = rb.entities()
+    assert {e for e in ents if e.startswith("/signals/")} == {
+        "/signals/force", "/signals/clipped", "/signals/tremor_estimate", "/signals/other/my_extra"}
+    assert rb.static("/signals/force", "SeriesLines:names") == ["F actual"]  # no F desired column
+    assert rb.static("/signals/tremor_estimate", "SeriesLines:names") == ["frequency estimate (Hz)"]
+    assert rb.static("/signals/clipped", "SeriesLines:interpolation_mode") is not None  # steps
+    np.testing.assert_array_equal(rb.scalars("/signals/other/my_extra")[1][:, 0], t * 2)
+    assert rb.scalars("/signals/force")[1].shape == (10, 1)
     assert "/world/arm" in ents  # poses=None: one frame of the model at qpos0
 
 
@@ -557,3 +637,208 @@ def test_view_commands(all_geoms_recording, tmp_path, monkeypatch):
         dst.write_bytes(path.read_bytes())
     assert [p.name for p in V.resolve_recordings(batch)] == ["recording-0000-seed10.rrd",
                                                             "recording-0001-seed11.rrd"]
+
+
+# ----------------------------------------------------------------------------------------------------
+# the writer process (sims/recording_writer.py): what `orthosim run` uses
+
+
+from orthosim.sims import recording_writer as RW  # noqa: E402
+
+
+@pytest.fixture
+def jobs(monkeypatch):
+    """Every recording job run_scenario starts, with what was handed over to it."""
+    started = []
+    original = RW.start_recording
+
+    def spy(*args, **kwargs):
+        job = original(*args, **kwargs)
+        hand_over = job.hand_over
+
+        def capture(model, traces, poses):
+            job.handed = (model, traces, poses)
+            return hand_over(model, traces, poses)
+
+        job.hand_over = capture
+        started.append(job)
+        return job
+
+    monkeypatch.setattr(RW, "start_recording", spy)
+    return started
+
+
+def files_in(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_writer_process_writes_the_same_recording_as_in_process(all_geoms_model, tmp_path):
+    """Every geom type, body poses and the line of action through the .mjb hand-over: the child's file
+    holds exactly what write_recording in this process writes from the same inputs."""
+    sampler, traces, *_ = simulate_with_sampler(all_geoms_model)
+    traces["my_extra"] = traces["force_n"] * 2
+    job = RW.start_recording(tmp_path / "child" / "recording.rrd", scenario_name="all-geoms", seed=7)
+    assert isinstance(job, RW.ChildRecording)
+    job.hand_over(all_geoms_model, traces, sampler)
+    child = job.finish()
+    assert job.stats["mode"] == "child" and job.proc.wait(timeout=60) == 0
+    assert files_in(child.parent) == ["recording.rrd"]
+    local = R.write_recording(tmp_path / "local" / "recording.rrd", all_geoms_model, traces, sampler,
+                              scenario_name="all-geoms", seed=7)
+    a, b = Readback(child), Readback(local)
+    assert a.entities() == b.entities()
+    assert a.content() == b.content()
+    assert blueprint_view_names(child) == blueprint_view_names(local)
+    assert RrdReader(child).recordings() == RrdReader(local).recordings()
+
+
+def test_run_scenario_records_through_the_writer_process(tmp_path, jobs, rerun_env):
+    bench_model()
+    from orthosim.sims.api import run_scenario
+    from orthosim.sims.traces import Traces
+
+    result = run_scenario("paper-fig4", duration_s=0.6, out_dir=tmp_path / "run")
+    (job,) = jobs
+    assert job.stats["mode"] == "child" and job.proc.wait(timeout=60) == 0
+    assert files_in(tmp_path / "run") == ["metrics.json", "recording.rrd", "traces.csv"]
+    path = tmp_path / "run" / "recording.rrd"
+    rb = Readback(path)
+    csv = Traces.read_csv(tmp_path / "run" / "traces.csv")
+    assert check_signals_equal_traces(rb, csv, exact=result.traces) >= 20
+    model, traces, poses = job.handed
+    local = R.write_recording(tmp_path / "local.rrd", model, traces, poses, scenario_name="paper-fig4",
+                              seed=result.scenario.seed)
+    assert rb.entities() == Readback(local).entities()
+    assert rb.content() == Readback(local).content()
+    out = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(path)], env=rerun_env,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_child_error_is_raised_and_leaves_no_recording(all_geoms_model, tmp_path):
+    target = tmp_path / "recording.rrd"
+    target.write_bytes(b"old")
+    job = RW.start_recording(target, scenario_name="s", seed=0)
+    job.hand_over(all_geoms_model, {"time_s": np.zeros(3), "force_n": np.zeros(2)}, None)
+    with pytest.raises(RW.RecordingError, match=r"recording\.rrd was not written: ValueError: .*differ in length"):
+        job.finish()
+    assert job.proc.returncode == 1
+    assert files_in(tmp_path) == ["recording.rrd"] and target.read_bytes() == b"old"
+
+
+@pytest.fixture
+def broken_rerun(tmp_path, monkeypatch):
+    """The writer process finds a `rerun` that cannot be imported (PYTHONPATH is inherited)."""
+    fake = tmp_path / "fake-site"
+    (fake / "rerun").mkdir(parents=True)
+    (fake / "rerun" / "__init__.py").write_text('raise ImportError("no rerun here (test)")\n')
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(fake), os.environ.get("PYTHONPATH")])))
+
+
+def test_cli_reports_a_failing_writer_in_one_line_and_leaves_no_recording(tmp_path, broken_rerun, capsys):
+    bench_model()
+    from orthosim.sims import cli
+
+    out = tmp_path / "run"
+    code = cli.main(["run", "paper-fig4", "--duration", "0.6", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "orthosim run: error:" in err and "the Rerun SDK cannot be imported" in err
+    assert "no rerun here (test)" in err and "--no-rrd" in err and "Traceback" not in err
+    assert not list(out.glob("recording.rrd*"))
+
+
+def test_fallback_in_process_when_no_subprocess_can_start(tmp_path, jobs, monkeypatch):
+    bench_model()
+    from orthosim.sims.api import run_scenario
+    from orthosim.sims.traces import Traces
+
+    def forbidden(*args, **kwargs):
+        raise PermissionError("subprocesses are not allowed here (test)")
+
+    monkeypatch.setattr(RW.subprocess, "Popen", forbidden)
+    result = run_scenario("paper-fig4", duration_s=0.6, out_dir=tmp_path)
+    (job,) = jobs
+    assert job.stats["mode"] == "in-process" and "not allowed here" in job.stats["fallback_reason"]
+    assert files_in(tmp_path) == ["metrics.json", "recording.rrd", "traces.csv"]
+    csv = Traces.read_csv(tmp_path / "traces.csv")
+    assert check_signals_equal_traces(Readback(tmp_path / "recording.rrd"), csv, exact=result.traces) >= 20
+
+
+def test_fallback_in_process_when_the_child_cannot_run_orthosim(all_geoms_model, tmp_path):
+    """A child that exits before saying hello (here: an interpreter that exits at once) is a child that
+    could not start: the recording is written in-process instead."""
+    sampler, traces, *_ = simulate_with_sampler(all_geoms_model)
+    job = RW.ChildRecording(tmp_path / "recording.rrd", scenario_name="s", seed=0,
+                            command=[sys.executable, "-c", "import sys; sys.exit(3)"])
+    job.hand_over(all_geoms_model, traces, sampler)
+    path = job.finish()
+    assert job.stats["mode"] == "fallback" and "exit status 3" in job.stats["fallback_reason"]
+    assert files_in(tmp_path) == ["recording.rrd"]
+    assert "/world/tendons/cylinder" in Readback(path).entities()
+
+
+def test_interrupted_run_stops_the_writer_and_leaves_no_recording(tmp_path, jobs):
+    bench_model()
+    from orthosim.sims.api import run_scenario
+
+    def interrupt(k, n):
+        if k > n // 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_scenario("paper-fig4", duration_s=0.6, out_dir=tmp_path / "run", progress=interrupt)
+    (job,) = jobs
+    assert job.proc.poll() is not None  # stopped, not left running
+    assert not (tmp_path / "run").exists() or not list((tmp_path / "run").glob("recording.rrd*"))
+
+
+def _wait_gone(pid: int, timeout_s: float = 60.0) -> bool:
+    """True once process `pid` has exited (or is a zombie: its parent is dead, nobody reaps it)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (FileNotFoundError, ProcessLookupError):
+            return True
+        except OSError:
+            state = ""
+        if state == "Z":
+            return True
+        if not Path("/proc").is_dir():  # not Linux: fall back to signal 0
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc; SIGKILL semantics")
+@pytest.mark.parametrize("when", ["before hand-over", "after hand-over"])
+def test_killed_run_leaves_no_recording(tmp_path, when):
+    """The parent dies with SIGKILL (no cleanup at all): the writer sees its stdin or its status pipe
+    close, exits, and leaves no recording.rrd (nor, before the hand-over, a partial file)."""
+    target = tmp_path / "out" / "recording.rrd"
+    # after hand-over: once the writer is ready, so that it is writing recording.rrd.partial when the
+    # parent dies, and finds nobody to tell it is done
+    hand_over = ("while b'ready' not in job.proc.stdout.readline(): pass\n"
+                 "job.hand_over(model, {'time_s': np.arange(20000) * 1e-3, 'force_n': np.zeros(20000)}, None)\n"
+                 "job._sender.join()\n" if when == "after hand-over" else "")
+    script = textwrap.dedent(f"""
+        import os, signal, sys, mujoco, numpy as np
+        from orthosim.sims import recording_writer as RW
+        model = mujoco.MjModel.from_xml_string({ALL_GEOMS_XML!r})
+        job = RW.start_recording({str(target)!r}, scenario_name="s", seed=0)
+        print(job.proc.pid, flush=True)
+    """) + hand_over + "os.kill(os.getpid(), signal.SIGKILL)\n"
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert out.returncode == -9, out.stderr
+    child = int(out.stdout.split()[0])
+    assert _wait_gone(child), "the writer process outlived its parent"
+    assert not target.exists()
+    if when == "before hand-over":
+        assert not target.with_name("recording.rrd.partial").exists()
+    # after hand-over the writer may finish and announce "done" while the parent is still alive (a loaded
+    # machine can delay the parent's SIGKILL past the write): then a complete .partial stays behind, which
+    # is the documented outcome of a killed run (never a recording.rrd)
