@@ -4,7 +4,8 @@
 
 Prints, from one invocation:
 1. the real-time factor of a `--duration` s paper-fig4 run (the real controller and sensors; the wall
-   time covers model compile, set-up and the loop; simulated time includes the settling period);
+   time covers model compile, set-up and the loop; simulated time includes the settling period): the
+   fastest of 3 runs after a warm-up, with every run's wall time;
 2. bare physics of the same model and timestep with constant commands, both as one `mj_step(nstep=all)`
    call and as one `mj_step(nstep=N)` call per control tick from Python, and the closed loop's cost
    relative to them;
@@ -86,6 +87,10 @@ def main() -> None:
           f"{1e3 / run['control_rate_hz']:g} ms tick, {n_ticks} ticks")
     print(f"  closed loop: {run['wall_time_s']:.2f} s wall, real-time factor {run['real_time_factor']:.2f}x"
           f"   (force error {result.metrics['force_rms_error_pct']:.3g} %, passed={result.passed})")
+    print(f"    fastest of {c['repeats']} runs after a warm-up; all walls: "
+          + " ".join(f"{w:.2f}" for w in c["walls_s"]) + " s"
+          + f" (real-time factors {min(c['simulated_s'] / w for w in c['walls_s']):.1f}"
+            f"–{max(c['simulated_s'] / w for w in c['walls_s']):.1f}x)")
 
     one_call, per_tick, nstep, sim = c["bare_one_call_s"], c["bare_per_tick_s"], c["nstep"], c["simulated_s"]
     print(f"  bare physics, constant commands, one mj_step call: {one_call:.2f} s wall, "

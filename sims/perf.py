@@ -130,21 +130,38 @@ def bare_physics(scenario, n_ticks: int) -> tuple[float, float, int]:
     return one_call, per_tick, nstep
 
 
-def closed_loop(duration_s: float = 20.0, scenario_name: str = "paper-fig4") -> dict:
-    """Real-time factor of one run (wall time: model compile, set-up and loop; simulated time includes
-    the settling period) and bare physics of the same model and timestep over as many ticks."""
+CLOSED_LOOP_REPEATS = 3
+
+
+def closed_loop(duration_s: float = 20.0, scenario_name: str = "paper-fig4",
+                repeats: int = CLOSED_LOOP_REPEATS) -> dict:
+    """Real-time factor of a run (wall time: model compile, set-up and loop; simulated time includes the
+    settling period) and bare physics of the same model and timestep over as many ticks. After a short
+    warm-up run (numba's cache, first-touch memory), `repeats` runs alternate with the bare-physics
+    measurements and the fastest of each is reported (this machine is shared: its speed varies by tens
+    of percent from minute to minute); `walls_s` lists every run."""
     from orthosim.sims.api import run_scenario
     from orthosim.sims.scenario import load_scenario
 
     scenario = load_scenario(scenario_name).with_duration(duration_s)
-    result = run_scenario(scenario, rrd=False)
+    run_scenario(scenario.with_duration(min(duration_s, 0.5)), rrd=False)
+    walls, one_calls, per_ticks = [], [], []
+    result = None
+    for _ in range(max(1, repeats)):
+        r = run_scenario(scenario, rrd=False)
+        walls.append(r.metrics["run"]["wall_time_s"])
+        if result is None or walls[-1] <= min(walls):
+            result = r
+        one_call, per_tick, nstep = bare_physics(scenario, len(r.traces))
+        one_calls.append(one_call)
+        per_ticks.append(per_tick)
     run = result.metrics["run"]
     n_ticks = len(result.traces)
-    one_call, per_tick, nstep = bare_physics(scenario, n_ticks)
+    one_call, per_tick = min(one_calls), min(per_ticks)
     sim = n_ticks / scenario.control_rate_hz
     return {"scenario": scenario, "result": result, "run": run, "n_ticks": n_ticks, "simulated_s": sim,
-            "wall_s": run["wall_time_s"], "real_time_factor": run["real_time_factor"],
-            "bare_one_call_s": one_call, "bare_per_tick_s": per_tick, "nstep": nstep,
+            "wall_s": run["wall_time_s"], "real_time_factor": run["real_time_factor"], "walls_s": walls,
+            "repeats": len(walls), "bare_one_call_s": one_call, "bare_per_tick_s": per_tick, "nstep": nstep,
             "bare_one_call_rtf": sim / one_call, "bare_per_tick_rtf": sim / per_tick,
             "bare_us_per_step": 1e6 * one_call / (n_ticks * nstep)}
 
