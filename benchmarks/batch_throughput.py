@@ -2,7 +2,7 @@
 
     python benchmarks/batch_throughput.py [--duration S] [--sizes 16 64 256] [--timestep H] [--nthread N]
 
-Prints, from one run, simulated seconds per wall second (every member's settle + duration counted) for:
+Prints, from one run (each figure the fastest of 2 measurements), simulated seconds per wall second (every member's settle + duration counted) for:
 single runs (`loop.simulate`, B = 1) and batches of each size (`batch.simulate_batch`, tremor-severe,
 seeds 0…B−1), each closed loop (sensors, WFLC estimator, cancel+stiffness strategy, backstepping-SMC)
 and physics-only (the same plant with constant valve and wearer commands: only apply + Batch.step per

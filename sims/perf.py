@@ -324,25 +324,34 @@ def batch_setup(duration_s: float, timestep_s: float | None = None):
     return base, model, nstep, n_ticks, n_ticks * base.control_dt_s
 
 
+BATCH_REPEATS = 2
+
+
 def batch_throughput(duration_s: float = 1.0, sizes=BATCH_SIZES, timestep_s: float | None = None,
-                     nthread: int = 0, setup=None) -> list[tuple[int, float, float]]:
+                     nthread: int = 0, setup=None, repeats: int = BATCH_REPEATS) -> list[tuple[int, float, float]]:
     """(B, closed loop sim s / wall s, physics-only sim s / wall s) for B = 1 (`loop.simulate`) and each
-    size (`batch.simulate_batch`, seeds 0…B−1); every member's settle + duration counted."""
+    size (`batch.simulate_batch`, seeds 0…B−1); every member's settle + duration counted. Each figure is
+    the fastest of `repeats` measurements, closed loop and physics only alternating (the machine is
+    shared; its speed varies by tens of percent between minutes)."""
     from orthosim.sims.batch import simulate_batch
     from orthosim.sims.loop import simulate
 
     base, model, nstep, n_ticks, sim_s = setup or batch_setup(duration_s, timestep_s)
     simulate(base.with_duration(min(duration_s, 0.5)))  # compile/warm the kernels
-    t0 = time.perf_counter()
-    simulate(base)
-    closed = time.perf_counter() - t0
-    rows = [(1, sim_s / closed, sim_s / physics_only(model, 1, n_ticks, nstep, 1))]
+
+    def best(b: int, closed_run) -> tuple[int, float, float]:
+        closed, physics = [], []
+        for _ in range(max(1, repeats)):
+            t0 = time.perf_counter()
+            closed_run()
+            closed.append(time.perf_counter() - t0)
+            physics.append(physics_only(model, b, n_ticks, nstep, 1 if b == 1 else nthread))
+        return b, b * sim_s / min(closed), b * sim_s / min(physics)
+
+    rows = [best(1, lambda: simulate(base))]
     for b in sizes:
         members = [dataclasses.replace(base, seed=i) for i in range(b)]
-        t0 = time.perf_counter()
-        simulate_batch(members, nthread=nthread, model=model)
-        closed = time.perf_counter() - t0
-        rows.append((b, b * sim_s / closed, b * sim_s / physics_only(model, b, n_ticks, nstep, nthread)))
+        rows.append(best(b, lambda members=members: simulate_batch(members, nthread=nthread, model=model)))
     return rows
 
 
