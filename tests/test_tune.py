@@ -22,6 +22,7 @@ def _tuning_file(tmp_path, extra: str = "") -> str:
 [run]
 overrides = {SHORT!r}
 [seeds]
+tune = []  # each scenario's own seed: best.toml (which runs that seed) reproduces the csv row exactly
 held_out = [101]
 [optimizer]
 population = 5
