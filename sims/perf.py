@@ -6,8 +6,8 @@ batch_throughput.py live here (those scripts are thin wrappers that print them a
 
 - plugin overhead: µs per mj_step of the bench model with the pneumatic plugin versus native motors;
 - single-run real-time factor of a paper-fig4 run, against bare physics (one mj_step call);
-- single-run real-time factor with the Rerun recording (pose sampling, first `import rerun`,
-  write_recording) against the same run without it;
+- single-run real-time factor with the Rerun recording (pose sampling in the loop, and the writer
+  process that imports rerun and writes the file alongside the run) against the same run without it;
 - batched throughput (sim s per wall s, all members) of the closed loop against physics-only, at
   B = 1 and each batch size.
 
@@ -428,8 +428,8 @@ def run_bench(sizes: BenchSizes = DEFAULT, progress=None) -> dict:
     r = recording_overhead(sizes.recording_s)
     rows.append(_row("single_rtf_recording", f"single run real-time factor, paper-fig4 {sizes.recording_s:g} s, "
                      "with recording", r["rtf_with"], "x", "same run without recording", r["rtf_without"],
-                     f"recording overhead {r['ratio']:.1%} (target < 10 %; import rerun "
-                     f"{r['import_s'] * 1e3:.0f} ms, write {r['write_s'] * 1e3:.0f} ms)"))
+                     f"recording overhead {r['ratio']:.1%} (target < 10 %; the writer process: import rerun "
+                     f"{r['import_s'] * 1e3:.0f} ms, write {r['write_s'] * 1e3:.0f} ms, alongside the run)"))
 
     say(f"batched throughput (tremor-severe, {sizes.batch_s:g} s, B = 1, "
         + ", ".join(map(str, sizes.batch_sizes)) + ")")
