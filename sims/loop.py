@@ -190,10 +190,12 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
         raise RunError(f"cannot load model {path}: {exc}"
                        + ("" if PLUGIN_NAME not in str(exc) else
                           f" (is the {PLUGIN_NAME} plugin installed? `pip install -e .`)")) from None
-    if scenario.physics.timestep_s is not None:
-        spec.option.timestep = scenario.physics.timestep_s
-    if scenario.physics.integrator is not None:
-        spec.option.integrator = getattr(mujoco.mjtIntegrator, _INTEGRATORS[scenario.physics.integrator])
+    physics = scenario.physics
+    if physics.timestep_s is not None:
+        spec.option.timestep = physics.timestep_s
+    if physics.integrator is not None:
+        spec.option.integrator = getattr(mujoco.mjtIntegrator, _INTEGRATORS[physics.integrator])
+    _write_act_integration(spec, physics)
     if scenario.plant:
         base = PneumaticParams.from_spec(spec)
         try:
@@ -212,6 +214,24 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
             raise ScenarioError("plant", message=f"plant: the model does not compile with these "
                                 f"overrides: {exc}") from None
         raise RunError(f"model {path} does not compile: {exc}") from None
+
+
+def _write_act_integration(spec: mujoco.MjSpec, physics) -> None:
+    """`physics.act_*` into the plugin instances' config, and the check that the integrator can run the
+    chambers' integration (act_integrator = rosenbrock needs a single-stage integrator)."""
+    given = {"act_integrator": physics.act_integrator, "act_substeps": physics.act_substeps,
+             "act_tolerance": physics.act_tolerance_pa}
+    for plugin in spec.plugins:
+        if plugin.plugin_name != PLUGIN_NAME:
+            continue
+        plugin.config = {**plugin.config, **{k: str(v) for k, v in given.items() if v is not None}}
+        mode = plugin.config.get("act_integrator", "").strip() or "mujoco"
+        if mode == "rosenbrock" and int(spec.option.integrator) not in _SINGLE_STAGE:
+            name = mujoco.mjtIntegrator(int(spec.option.integrator)).name.removeprefix("mjINT_")
+            raise ScenarioError("physics.integrator", physics.integrator or name,
+                                'Euler, implicit or implicitfast: the model integrates its chambers itself '
+                                '(act_integrator = "rosenbrock"); or set physics.act_integrator = "mujoco" '
+                                '(then a timestep of at most 1.25e-4 s: docs/pneumatic.md)')
 
 
 def steps_per_tick(model: mujoco.MjModel, control_rate_hz: float) -> int:

@@ -41,6 +41,8 @@ ORTHOSIS_MODES = ("active", "off")
 STRATEGIES = ("cancel", "stiffness", "cancel+stiffness")
 ESTIMATORS = ("bandpass", "wflc", "bmflc")
 INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
+#: How the plugin integrates its act (its act_integrator config key).
+ACT_INTEGRATORS = ("mujoco", "rosenbrock")
 
 
 class ScenarioError(ValueError):
@@ -125,10 +127,14 @@ class LoadMotion:
 
 @dataclass(frozen=True)
 class Physics:
-    """Overrides of the model's `<option>`; None keeps the model's value."""
+    """Overrides of the model's `<option>` and of how the plugin integrates its chambers (its
+    act_integrator / act_substeps / act_tolerance keys, docs/pneumatic.md); None keeps the model's value."""
 
     timestep_s: float | None = None
     integrator: str | None = None
+    act_integrator: str | None = None
+    act_substeps: int | None = None
+    act_tolerance_pa: float | None = None
 
 
 @dataclass(frozen=True)
@@ -391,7 +397,7 @@ def _load(t: _Table, nyquist_hz: float) -> LoadMotion:
 
 
 def _physics(t: _Table) -> Physics:
-    t.reject_unknown(("timestep_s", "integrator"))
+    t.reject_unknown(("timestep_s", "integrator", "act_integrator", "act_substeps", "act_tolerance_pa"))
     timestep = t.get("timestep_s", "float", None)
     if timestep is not None:
         _range(t.key("timestep_s"), timestep, 1e-7 <= timestep <= 1e-2, "a value in [1e-7, 1e-2] s")
@@ -399,7 +405,20 @@ def _physics(t: _Table) -> Physics:
     if integrator is not None:
         _range(t.key("integrator"), integrator, integrator in INTEGRATORS,
                "one of " + ", ".join(f'"{i}"' for i in INTEGRATORS))
-    return Physics(timestep, integrator)
+    act_integrator = t.get("act_integrator", "str", None)
+    if act_integrator is not None:
+        _range(t.key("act_integrator"), act_integrator, act_integrator in ACT_INTEGRATORS,
+               "one of " + ", ".join(f'"{i}"' for i in ACT_INTEGRATORS))
+    substeps = t.get("act_substeps", "int", None)
+    if substeps is not None:
+        _range(t.key("act_substeps"), substeps, 1 <= substeps <= 1000, "an integer in [1, 1000]")
+    tolerance = t.get("act_tolerance_pa", "float", None)
+    if tolerance is not None:
+        _range(t.key("act_tolerance_pa"), tolerance, tolerance > 0 and math.isfinite(tolerance), "a value > 0 Pa")
+    if integrator == "RK4" and act_integrator == "rosenbrock":
+        raise ScenarioError(t.key("act_integrator"), act_integrator,
+                            '"mujoco" with physics.integrator = "RK4" (RK4 integrates the plugin\'s rates)')
+    return Physics(timestep, integrator, act_integrator, substeps, tolerance)
 
 
 def _dataclass_table(t: _Table, cls: type, skip: Sequence[str] = ()) -> tuple[tuple[str, Any], ...]:

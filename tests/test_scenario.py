@@ -71,6 +71,9 @@ def test_wrong_type_names_key_and_expected_type():
     ("control_rate_hz=1", "control_rate_hz", "[10, 1e6]"),
     ("physics.timestep_s=1", "physics.timestep_s", "[1e-7, 1e-2]"),
     ("physics.integrator=\"rk4\"", "physics.integrator", "\"RK4\""),
+    ("physics.act_integrator=\"rk4\"", "physics.act_integrator", "\"mujoco\", \"rosenbrock\""),
+    ("physics.act_substeps=0", "physics.act_substeps", "[1, 1000]"),
+    ("physics.act_tolerance_pa=0", "physics.act_tolerance_pa", "> 0 Pa"),
     ("orthosis.mode=\"on\"", "orthosis.mode", "\"active\", \"off\""),
     ("controller.type=\"lqr\"", "controller.type", "\"backstepping\", \"smc\", \"pi\""),
     ("load.mode=\"sine\"", "load.amplitude_m", "missing"),
@@ -143,3 +146,27 @@ def test_file_scenario_resolves_relative_model_path(tmp_path):
     f.write_text('description = "x"\nmodel = "m/bench.xml"\nduration_s = 1.0\n')
     s = load_scenario(f)
     assert s.name == "mine" and s.model_path() == tmp_path / "m" / "bench.xml"
+
+
+def test_rk4_needs_the_plugins_rate_mode():
+    """The models integrate their chambers themselves (act_integrator = rosenbrock), which RK4 cannot
+    run: the scenario error names physics.integrator and the way out; with the rate mode it compiles,
+    and physics.act_* reach the plugin's config."""
+    import mujoco
+
+    from orthosim.actuator import model_config
+    from orthosim.sims.loop import build_model
+    from orthosim.sims.scenario import load_scenario
+
+    with pytest.raises(ScenarioError) as info:
+        build_model(load_scenario("paper-fig4", ["physics.integrator=\"RK4\""]))
+    assert "physics.integrator" in str(info.value) and 'physics.act_integrator = "mujoco"' in str(info.value)
+    msg = _err(overrides=["physics.integrator=\"RK4\"", "physics.act_integrator=\"rosenbrock\""])
+    assert "physics.act_integrator" in msg and "RK4" in msg
+    model = build_model(load_scenario("paper-fig4", ["physics.integrator=\"RK4\"", "physics.timestep_s=1.25e-4",
+                                                     "physics.act_integrator=\"mujoco\""]))
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert model_config(model)["act_integrator"] == "mujoco"
+    model = build_model(load_scenario("paper-fig4", ["physics.act_substeps=4", "physics.act_tolerance_pa=2.5"]))
+    cfg = model_config(model)
+    assert (cfg["act_integrator"], cfg["act_substeps"], float(cfg["act_tolerance"])) == ("rosenbrock", "4", 2.5)
