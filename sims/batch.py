@@ -34,7 +34,7 @@ from orthosim.actuator import PneumaticParams
 from orthosim.actuator import kernels as _k
 from orthosim.control.sensors import SensorConfig, SensorSuite
 from orthosim.sims import loop as _loop
-from orthosim.sims.loop import (PLANT_WIDTH, ArmGeometry, ForearmPlant, PlantState, RunError, Simulation,
+from orthosim.sims.loop import (PLANT_WIDTH, ArmGeometry, ForearmPlant, PlantState, Simulation,
                                 WearerRun, make_wearer, run_tremor_loop, steps_per_tick, tick_times,
                                 build_model, _gather_state, _packed_views, _wearer_modules)
 from orthosim.sims.scenario import Scenario, ScenarioError

@@ -131,7 +131,7 @@ def summary(result) -> str:
                      f"{fmt('force_amplitude_ratio', '', 4)}, phase lag {fmt('force_phase_lag_deg', '°')}")
     if m.get("bode"):
         bw = m.get("force_bandwidth_3db_hz")
-        lines.append(f"  force -3 dB bandwidth: " + (f"{bw:.3g} Hz" if bw is not None else
+        lines.append("  force -3 dB bandwidth: " + (f"{bw:.3g} Hz" if bw is not None else
                                                      f"above {m['force_bandwidth_sweep_max_hz']:g} Hz"))
     lines.append(f"  air {fmt('air_mean_slpm', ' SLPM')}, clipped {fmt('clipped_fraction')}, "
                  f"peak force {fmt('peak_force_n', ' N')}")

@@ -10,9 +10,6 @@ import mujoco
 import numpy as np
 import pytest
 from rigs import (
-    ACCURACY_P0_GAUGE_PA,
-    ACCURACY_V_M_S,
-    ACCURACY_X0_M,
     STROKE_M,
     bench_integration,
     mujoco_pressures,

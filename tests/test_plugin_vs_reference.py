@@ -129,7 +129,6 @@ def test_act_dot_with_the_fault_inputs_equals_the_reference(seed):
 def test_fault_inputs_at_zero_change_nothing_and_a_vent_drains_the_chamber():
     model = bench_model(**RATE_MODE)
     data = mujoco.MjData(model)
-    params = pn.PneumaticParams.from_model(model)
     assert np.all(model.actuator_dynprm[:2, 1:3] == 0)  # MJCF default: dynprm = 1 0 0 …; slot 0 unused
     data.act[:] = [3e5, 0.0, 0.0, 2e5, 0.5, 0.0]
     mujoco.mj_forward(model, data)
