@@ -112,11 +112,12 @@ static double psi(const Pneumatic* c, double r) {
   return pow(r, c->inv_gamma) * sqrt(1 - pow(r, c->k_exp));
 }
 
-/* psi'(r) = r^(1/gamma - 1) (s/gamma - k r^k / (2 s)), s = sqrt(1 - r^k) */
-static double psi_slope(const Pneumatic* c, double r) {
-  double rk = pow(r, c->k_exp);
-  double s = sqrt(1 - rk);
-  return pow(r, c->inv_gamma - 1) * (s / c->gamma - c->k_exp * rk / (2 * s));
+/* psi(r) and *slope = psi'(r) = r^(1/gamma - 1) (s/gamma - k r^k / (2 s)), s = sqrt(1 - r^k), from the
+ * same two powers */
+static double psi_and_slope(const Pneumatic* c, double r, double* slope) {
+  double r_inv_gamma = pow(r, c->inv_gamma), rk = pow(r, c->k_exp), s = sqrt(1 - rk);
+  *slope = r_inv_gamma / r * (s / c->gamma - c->k_exp * rk / (2 * s));
+  return r_inv_gamma * s;
 }
 
 /* eq. 14 with the regularised band: phi(r), r = Pd/Pu in [0, 1]; *slope (if not NULL) = phi'(r) */
@@ -126,13 +127,7 @@ static double phi(const Pneumatic* c, double r, double* slope) {
     return c->phi_sonic;                         /* sonic, eq. 14 first branch */
   }
   if (r <= kBandRatio) {                         /* subsonic, eq. 14 second branch */
-    if (!slope) {
-      return psi(c, r);
-    }
-    /* psi and psi' from the same two powers: r^(1/gamma) s and r^(1/gamma - 1) (s/gamma - k r^k/(2s)) */
-    double r_inv_gamma = pow(r, c->inv_gamma), rk = pow(r, c->k_exp), sq = sqrt(1 - rk);
-    *slope = r_inv_gamma / r * (sq / c->gamma - c->k_exp * rk / (2 * sq));
-    return r_inv_gamma * sq;
+    return slope ? psi_and_slope(c, r, slope) : psi(c, r);
   }
   double delta = 1 - r;                          /* regularised band */
   if (slope) *slope = -(c->band_a + 2 * c->band_b * delta);
@@ -480,12 +475,13 @@ static int read_config(const mjModel* m, int instance, Pneumatic* c) {
 
   /* how act is integrated: by MuJoCo from the rates (default), or by the plugin (ROS2 sub-steps) */
   const char* integ = mj_getPluginConfig(m, instance, kActIntegrator);
-  char integ_word[16];
-  if (is_blank(integ) || (one_word(integ, integ_word, sizeof(integ_word)) &&
-                          strcmp(integ_word, "mujoco") == 0)) {
+  char integ_word[16] = "mujoco";                /* the default when the key is absent */
+  if (!is_blank(integ) && !one_word(integ, integ_word, sizeof(integ_word))) {
+    integ_word[0] = '\0';                        /* not one word: refused below */
+  }
+  if (strcmp(integ_word, "mujoco") == 0) {
     c->rosenbrock = 0;
-  } else if (one_word(integ, integ_word, sizeof(integ_word)) &&
-             strcmp(integ_word, "rosenbrock") == 0) {
+  } else if (strcmp(integ_word, "rosenbrock") == 0) {
     c->rosenbrock = 1;
   } else {
     mju_warning(PLUGIN_NAME ": config '%s' = '%.80s': expected 'mujoco' (MuJoCo's integrator "
@@ -532,8 +528,8 @@ static void precompute(Pneumatic* c) {
   c->flow_coeff = c->discharge_coeff * c->c2 / sqrt(c->temperature_k);
   c->phi_sonic = psi(c, c->critical_ratio);
   double delta_e = 1 - kBandRatio;
-  double psi_e = psi(c, kBandRatio);
-  double slope_e = psi_slope(c, kBandRatio);
+  double slope_e;
+  double psi_e = psi_and_slope(c, kBandRatio, &slope_e);
   c->band_a = 2 * psi_e / delta_e + slope_e;
   c->band_b = -(psi_e + slope_e * delta_e) / (delta_e * delta_e);
   c->rt = c->gas_constant_j_kgk * c->temperature_k;
