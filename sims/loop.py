@@ -261,15 +261,14 @@ class PlantState:
     piston_velocity_m_s: np.ndarray  # (B,)
     joint_position: np.ndarray  # (B,)  the joint the cylinder drives (m or rad)
     joint_velocity: np.ndarray  # (B,)
-    #: (B, PLANT_WIDTH) array the fields above are views of, in PLANT_COLUMNS order, if the plant read it
-    #: packed (one copy records it); None otherwise
-    packed: np.ndarray | None = None
+    #: (B, PLANT_WIDTH): the array the fields above are views of, in PLANT_COLUMNS order (one copy records it)
+    packed: np.ndarray
 
 
 #: The packed plant state's columns: (PlantState field, first column, width).
 PLANT_COLUMNS = (("pressure_pa", 0, 2), ("spool", 2, 2), ("supply_mass_kg", 4, 2), ("piston_position_m", 6, 1),
                  ("piston_velocity_m_s", 7, 1), ("joint_position", 8, 1), ("joint_velocity", 9, 1))
-PLANT_WIDTH = 10
+PLANT_WIDTH = sum(width for _, _, width in PLANT_COLUMNS)
 
 
 #: Index tuples of the PlantState fields in a packed array, by its number of dimensions.
@@ -410,7 +409,7 @@ class MujocoPlant:
 
 class Recording:
     """Preallocated per-tick arrays, batch-leading after the tick axis: (T, B) or (T, B, 2). The plant's
-    fields are views of one packed (T, B, PLANT_WIDTH) array, so a packed PlantState records in one copy."""
+    fields are views of one packed (T, B, PLANT_WIDTH) array, so a PlantState records in one copy."""
 
     def __init__(self, n_ticks: int, batch_size: int):
         t, b = n_ticks, batch_size
@@ -429,11 +428,7 @@ class Recording:
 
     def record(self, k: int, s: PlantState, out: ControlOutput, meas: Measurement | None) -> None:
         self.time_s[k] = s.time_s
-        if s.packed is not None:
-            self.plant[k] = s.packed
-        else:
-            for name, _, _ in PLANT_COLUMNS:
-                getattr(self, name)[k] = getattr(s, name)
+        self.plant[k] = s.packed
         self.valve_command[k] = out.valve_command
         self.pressure_desired_pa[k] = out.pressure_desired_pa
         self.clipped[k] = out.clipped

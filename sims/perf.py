@@ -150,7 +150,7 @@ def closed_loop(duration_s: float = 20.0, scenario_name: str = "paper-fig4",
     for _ in range(max(1, repeats)):
         r = run_scenario(scenario, rrd=False)
         walls.append(r.metrics["run"]["wall_time_s"])
-        if result is None or walls[-1] <= min(walls):
+        if walls[-1] == min(walls):
             result = r
         one_call, per_tick, nstep = bare_physics(scenario, len(r.traces))
         one_calls.append(one_call)
