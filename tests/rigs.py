@@ -27,6 +27,11 @@ BENCH_XML = Path(__file__).resolve().parents[1] / "models" / "bench.xml"
 _MJCF_INTEGRATOR = {"EULER": "Euler", "RK4": "RK4", "IMPLICIT": "implicit", "IMPLICITFAST": "implicitfast"}
 
 
+def _mjcf_integrator(integrator: int) -> str:
+    """The MJCF `integrator` value of an `mjtIntegrator` value."""
+    return _MJCF_INTEGRATOR[mujoco.mjtIntegrator(int(integrator)).name.removeprefix("mjINT_")]
+
+
 def pneumatic_mjcf(
     config: Mapping[str, object] | None = None,
     *,
@@ -183,8 +188,10 @@ def reference_pressures(params=None) -> np.ndarray:
 
 def bench_model(**config: object) -> mujoco.MjModel:
     """models/bench.xml compiled with some plugin config keys replaced (e.g. act_integrator="mujoco")."""
+    from orthosim import actuator as pn
+
     spec = mujoco.MjSpec.from_file(str(BENCH_XML))
-    (plugin,) = [p for p in spec.plugins if p.plugin_name == "orthosim.pneumatic"]
+    (plugin,) = [p for p in spec.plugins if p.plugin_name == pn.PLUGIN_NAME]
     plugin.config = {**plugin.config, **{k: str(v) for k, v in config.items()}}
     return spec.compile()
 
@@ -196,8 +203,8 @@ def bench_integration() -> dict:
 
     bench = mujoco.MjModel.from_xml_path(str(BENCH_XML))
     config = {k: v for k, v in pn.model_config(bench).items() if k in pn.INTEGRATION_KEYS and v}
-    name = mujoco.mjtIntegrator(bench.opt.integrator).name.removeprefix("mjINT_")
-    return {"timestep": float(bench.opt.timestep), "integrator": _MJCF_INTEGRATOR[name], "config": config}
+    return {"timestep": float(bench.opt.timestep), "integrator": _mjcf_integrator(bench.opt.integrator),
+            "config": config}
 
 
 def mujoco_pressures(integrator: int, timestep: float, config=None) -> np.ndarray:
@@ -205,8 +212,7 @@ def mujoco_pressures(integrator: int, timestep: float, config=None) -> np.ndarra
     plugin's `config` keys: absolute pressures (n, 2) at the end of each tick."""
     from orthosim import actuator as pn
 
-    name = mujoco.mjtIntegrator(int(integrator)).name.removeprefix("mjINT_")
-    model, data = rig("gliding", config=config, integrator=_MJCF_INTEGRATOR[name])
+    model, data = rig("gliding", config=config, integrator=_mjcf_integrator(integrator))
     model.opt.integrator = int(integrator)
     model.opt.timestep = timestep
     nstep = int(round(CONTROL_DT_S / timestep))
