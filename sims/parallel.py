@@ -1,5 +1,5 @@
-"""Running independent simulations in worker processes, results in input order (`orthosim check`,
-`orthosim montecarlo`)."""
+"""Worker processes for independent simulations: results in input order (`orthosim check`, `orthosim
+montecarlo`), and the process pool behind `orthosim tune`'s local executor."""
 
 from __future__ import annotations
 
@@ -7,11 +7,13 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 
-def _worker_init() -> None:
+def _worker_init(warm_up: Callable[..., Any] | None = None, warm_args: tuple = ()) -> None:
     """Workers leave Ctrl-C to the parent (which terminates them): no tracebacks from every worker."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if warm_up is not None:
+        warm_up(*warm_args)
 
 
 def run_ordered(fn: Callable[[Any], Any], items: Sequence[Any], results: list, jobs: int, *,
@@ -21,17 +23,15 @@ def run_ordered(fn: Callable[[Any], Any], items: Sequence[Any], results: list, j
     `report(i)` is called as each result arrives; a worker that dies (killed by the OS, …) gives
     `results[i] = crash(i, exc)`. `results` is filled in place, so a caller that catches
     KeyboardInterrupt (or any exception, re-raised after the workers are terminated) still sees what
-    finished. `spawn`, not `fork`: no fork of a process holding MuJoCo or thread pools."""
+    finished."""
     if jobs <= 1:
         for i, item in enumerate(items):
             results[i] = fn(item)
             report(i)
         return
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
 
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_worker_init)
+    pool = process_pool(jobs)
     try:
         futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
         pending = set(futures)
@@ -45,8 +45,24 @@ def run_ordered(fn: Callable[[Any], Any], items: Sequence[Any], results: list, j
                     results[i] = crash(i, exc)
                 report(i)
     except BaseException:
-        for p in list((getattr(pool, "_processes", None) or {}).values()):
-            p.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
+        terminate(pool)
         raise
     pool.shutdown(wait=True)
+
+
+def process_pool(workers: int, warm_up: Callable[..., Any] | None = None, warm_args: tuple = ()):
+    """A `concurrent.futures.ProcessPoolExecutor` of `workers` spawned processes (`spawn`, not `fork`:
+    no fork of a process holding MuJoCo or thread pools) that leave Ctrl-C to the parent; each runs
+    `warm_up(*warm_args)` (a top-level function) once when it starts, before any task."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_init, initargs=(warm_up, warm_args))
+
+
+def terminate(pool) -> None:
+    """Stop a process pool now: its workers are killed, pending work is cancelled."""
+    for p in list((getattr(pool, "_processes", None) or {}).values()):
+        p.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)

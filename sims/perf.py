@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -327,31 +328,77 @@ def batch_setup(duration_s: float, timestep_s: float | None = None):
 BATCH_REPEATS = 2
 
 
+@functools.lru_cache(maxsize=4)
+def _cached_setup(duration_s: float, timestep_s: float | None):
+    return batch_setup(duration_s, timestep_s)
+
+
+def simulate_seeds(duration_s: float, timestep_s: float | None, seeds: tuple[int, ...]) -> int:
+    """One batch of the benchmark's scenario with these seeds on one thread (a worker process's share);
+    returns how many members went unstable."""
+    from orthosim.sims.batch import simulate_batch
+
+    base, model, *_ = _cached_setup(duration_s, timestep_s)
+    sims = simulate_batch([dataclasses.replace(base, seed=s) for s in seeds], nthread=1, model=model)
+    return sum(bool(s.recording.unstable) for s in sims)
+
+
+def _pid_after(wait_s: float) -> int:
+    time.sleep(wait_s)
+    return os.getpid()
+
+
+def _warm_worker(duration_s: float, timestep_s: float | None) -> None:
+    simulate_seeds(min(duration_s, 0.1), timestep_s, (0, 1))  # kernels loaded, model compiled
+
+
 def batch_throughput(duration_s: float = 1.0, sizes=BATCH_SIZES, timestep_s: float | None = None,
-                     nthread: int = 0, setup=None, repeats: int = BATCH_REPEATS) -> list[tuple[int, float, float]]:
-    """(B, closed loop sim s / wall s, physics-only sim s / wall s) for B = 1 (`loop.simulate`) and each
-    size (`batch.simulate_batch`, seeds 0…B−1); every member's settle + duration counted. Each figure is
-    the fastest of `repeats` measurements, closed loop and physics only alternating (the machine is
-    shared; its speed varies by tens of percent between minutes)."""
+                     nthread: int = 0, setup=None, repeats: int = BATCH_REPEATS,
+                     workers: int | None = None) -> list[tuple[int, float, float | None, float]]:
+    """(B, closed loop sim s / wall s, the same B split over worker processes, physics-only sim s / wall s)
+    for B = 1 (`loop.simulate`; no split) and each size (`batch.simulate_batch`, seeds 0…B−1); every
+    member's settle + duration counted.
+
+    The split is `orthosim tune`'s local executor: `workers` spawned processes (default one per CPU,
+    started and warmed before timing, as they stay up for a whole search), each simulating its B / workers
+    members as one batch on one thread. Each figure is the fastest of `repeats` measurements, the three
+    alternating (the machine is shared; its speed varies by tens of percent between minutes)."""
     from orthosim.sims.batch import simulate_batch
     from orthosim.sims.loop import simulate
+    from orthosim.sims.parallel import process_pool
 
     base, model, nstep, n_ticks, sim_s = setup or batch_setup(duration_s, timestep_s)
     simulate(base.with_duration(min(duration_s, 0.5)))  # compile/warm the kernels
+    workers = workers or os.cpu_count() or 1
+    pool = process_pool(workers, _warm_worker, (duration_s, timestep_s))
+    try:
+        for _ in range(20):  # until every worker has started and warmed (each runs a task of its own)
+            if len(set(pool.map(_pid_after, [0.2] * workers))) == workers:
+                break
 
-    def best(b: int, closed_run) -> tuple[int, float, float]:
-        closed, physics = [], []
-        for _ in range(max(1, repeats)):
-            t0 = time.perf_counter()
-            closed_run()
-            closed.append(time.perf_counter() - t0)
-            physics.append(physics_only(model, b, n_ticks, nstep, 1 if b == 1 else nthread))
-        return b, b * sim_s / min(closed), b * sim_s / min(physics)
+        def split(b: int) -> None:
+            parts = [tuple(range(b))[w::workers] for w in range(workers)]
+            list(pool.map(simulate_seeds, [duration_s] * workers, [timestep_s] * workers, parts))
 
-    rows = [best(1, lambda: simulate(base))]
-    for b in sizes:
-        members = [dataclasses.replace(base, seed=i) for i in range(b)]
-        rows.append(best(b, lambda members=members: simulate_batch(members, nthread=nthread, model=model)))
+        def best(b: int, closed_run) -> tuple[int, float, float | None, float]:
+            closed, procs, physics = [], [], []
+            for _ in range(max(1, repeats)):
+                t0 = time.perf_counter()
+                closed_run()
+                closed.append(time.perf_counter() - t0)
+                if b > 1:
+                    t0 = time.perf_counter()
+                    split(b)
+                    procs.append(time.perf_counter() - t0)
+                physics.append(physics_only(model, b, n_ticks, nstep, 1 if b == 1 else nthread))
+            return b, b * sim_s / min(closed), b * sim_s / min(procs) if procs else None, b * sim_s / min(physics)
+
+        rows = [best(1, lambda: simulate(base))]
+        for b in sizes:
+            members = [dataclasses.replace(base, seed=i) for i in range(b)]
+            rows.append(best(b, lambda members=members: simulate_batch(members, nthread=nthread, model=model)))
+    finally:
+        pool.shutdown(wait=True)
     return rows
 
 
@@ -437,13 +484,18 @@ def run_bench(sizes: BenchSizes = DEFAULT, progress=None) -> dict:
     base, model, nstep, n_ticks, sim_s = setup
     models["tremor-severe"] = {"integrator": integrator_name(model), "timestep_s": float(model.opt.timestep),
                                "steps_per_tick": nstep, "control_rate_hz": base.control_rate_hz}
-    for b, closed, physics in batch_throughput(sizes.batch_s, sizes.batch_sizes, nthread=sizes.nthread,
-                                               setup=setup):
+    for b, closed, procs, physics in batch_throughput(sizes.batch_s, sizes.batch_sizes, nthread=sizes.nthread,
+                                                      setup=setup):
         label = "single (B = 1)" if b == 1 else f"batch of {b}"
         rows.append(_row(f"throughput_b{b}", f"closed-loop throughput, tremor-severe, {label}", closed,
                          "sim s / wall s", "physics only", physics,
                          f"{sim_s:g} s simulated per member" + ("" if b == 1 else
-                         f", nthread {sizes.nthread or os.cpu_count()}")))
+                         f", one process, nthread {sizes.nthread or os.cpu_count()}")))
+        if procs is not None:
+            rows.append(_row(f"throughput_b{b}_workers", f"closed-loop throughput, tremor-severe, {label} split "
+                             "over worker processes", procs, "sim s / wall s", "physics only", physics,
+                             f"one process per CPU ({os.cpu_count()}), each its share as one batch on one "
+                             "thread (orthosim tune's local executor)"))
     return {"machine": machine(), "sizes": dataclasses.asdict(sizes), "models": models, "rows": rows,
             "wall_s": time.perf_counter() - t_start}
 

@@ -60,6 +60,16 @@ class ScenarioError(ValueError):
             message = f"{source}: {message}"
         super().__init__(message)
 
+    def __reduce__(self):
+        # whole across processes (a tune worker's error reaches the parent): the message as written
+        return _rebuilt_scenario_error, (self.key, self.given, self.expected, self.source, str(self))
+
+
+def _rebuilt_scenario_error(key, given, expected, source, message) -> ScenarioError:
+    err = ScenarioError(key, given, expected, message=message)
+    err.source = source
+    return err
+
 
 def _show(value: Any) -> str:
     if isinstance(value, str):

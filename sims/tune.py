@@ -5,9 +5,11 @@ over several scenarios, on the batched closed loop (docs/tuning.md).
     orthosim tune ... --executor dask --scheduler tcp://HOST:8786
 
 Optimiser: scipy's differential evolution, vectorised (`vectorized=True, updating="deferred"`): each
-generation is one call with the whole population, evaluated as one `mujoco.batch.Batch` of
-population × scenarios × tuning seeds simulations (or split into chunks over a
-`concurrent.futures.Executor`: in-process by default, Dask distributed with `--executor dask`).
+generation is one call with the whole population, its population × scenarios × tuning seeds simulations
+split into one chunk per worker of a `concurrent.futures.Executor`, each chunk one `mujoco.batch.Batch`:
+by default one spawned process per CPU, each running its chunk's batch on one thread (`--executor local`;
+docs/tuning.md has why), or this process with one batch on every CPU (`--executor inline`), or Dask
+distributed (`--executor dask`).
 
 Objective (minimised) = mean over scenarios and tuning seeds of Σ weight × metric, the metrics being
 those of `orthosim run` (`api.run_metrics` via `batch.run_batch`), plus a penalty for unstable runs.
@@ -24,6 +26,7 @@ import concurrent.futures
 import csv
 import json
 import math
+import os
 import sys
 import time
 import tomllib
@@ -179,7 +182,7 @@ def evaluate_members(members: list[tuple[str, list[str]]], nthread: int = 0) -> 
 
 
 class InlineExecutor(concurrent.futures.Executor):
-    """The local executor: runs each task at submit, in this process (the batch's threads use the CPUs)."""
+    """`--executor inline`: runs each task at submit, in this process (the batch's threads use the CPUs)."""
 
     def submit(self, fn, /, *args, **kwargs):
         fut: concurrent.futures.Future = concurrent.futures.Future()
@@ -209,14 +212,16 @@ def objective(metrics: list[dict[str, Any]], weights: dict[str, float], penalty:
 
 class Evaluator:
     """Candidates (S, D) → objectives (S,), every run recorded. Members of one call form one batch per
-    chunk; `chunks` splits a call over the executor's workers."""
+    chunk; `chunks` splits a call over the executor's workers, each batch on `nthread` threads (0: all
+    CPUs)."""
 
     def __init__(self, scenarios: list[str], tuning: Tuning, executor=None, chunks: int = 1,
-                 progress=None):
+                 progress=None, nthread: int = 0):
         self.scenarios, self.tuning = scenarios, tuning
         self.keys = list(tuning.bounds)
         self.executor = executor or InlineExecutor()
         self.chunks = max(1, chunks)
+        self.nthread = nthread
         self.rows: list[dict[str, Any]] = []
         self.progress = progress
         self.generation = 0
@@ -232,7 +237,8 @@ class Evaluator:
                     owner.append(i)
         n = len(members)
         size = -(-n // self.chunks)
-        futures = [self.executor.submit(evaluate_members, members[j:j + size]) for j in range(0, n, size)]
+        futures = [self.executor.submit(evaluate_members, members[j:j + size], self.nthread)
+                   for j in range(0, n, size)]
         flat = [m for f in futures for m in f.result()]
         out: list[list[dict]] = [[] for _ in range(len(X))]
         for i, m in zip(owner, flat):
@@ -421,7 +427,7 @@ def validate_bounds(scenarios: list[str], tuning: Tuning) -> None:
 
 
 def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: int = 0, executor=None,
-         chunks: int = 1, log=print, bar=None) -> dict[str, Any]:
+         chunks: int = 1, nthread: int = 0, log=print, bar=None) -> dict[str, Any]:
     """Run the search and the held-out evaluation; write the outputs; return the summary."""
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
@@ -448,7 +454,7 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
         default_in = False
         log(f"note: the default profile {dict(zip(keys, x_default))} lies outside the bounds; it is evaluated "
             "on the held-out seeds only")
-    ev = Evaluator(scenarios, tuning, executor, chunks, progress=bar)
+    ev = Evaluator(scenarios, tuning, executor, chunks, progress=bar, nthread=nthread)
     t0 = time.perf_counter()
     differential_evolution(ev, list(zip(lo, hi)), init=init, maxiter=generations, popsize=1, tol=0, atol=0,
                            mutation=tuning.mutation, recombination=tuning.recombination, seed=seed,
@@ -542,11 +548,31 @@ class TuneBar:
         self.stream.flush()
 
 
-def make_executor(kind: str, scheduler: str | None):
-    """(executor, chunks, closer) for `--executor`: local (in-process, one batch per generation) or
-    dask (a `distributed.Client`'s concurrent.futures executor, one chunk per worker thread)."""
+@dataclass
+class Workers:
+    """Where `orthosim tune` evaluates: the executor, chunks per generation, threads per chunk's batch,
+    and `close(ok)` (ok False: stop the workers now, e.g. on Ctrl-C)."""
+
+    executor: concurrent.futures.Executor
+    chunks: int
+    nthread: int
+    close: Any
+
+
+def make_executor(kind: str, scheduler: str | None = None, workers: int | None = None) -> Workers:
+    """`--executor`: local (`workers` spawned processes, default one per CPU, one chunk each, each chunk's
+    batch on one thread), inline (this process, one batch per generation on every CPU) or dask (a
+    `distributed.Client`'s concurrent.futures executor, one chunk per worker thread, one thread each)."""
+    if workers is not None and (kind != "local" or workers < 1):
+        raise TuningError(f"--workers {workers}: expected an integer >= 1, with --executor local")
+    if kind == "inline":
+        return Workers(InlineExecutor(), 1, 0, lambda ok: None)
     if kind == "local":
-        return InlineExecutor(), 1, lambda: None
+        from orthosim.sims.parallel import process_pool, terminate
+
+        n = workers or os.cpu_count() or 1
+        pool = process_pool(n)
+        return Workers(pool, n, 1, lambda ok: pool.shutdown(wait=True) if ok else terminate(pool))
     try:
         from distributed import Client
     except ImportError:
@@ -555,7 +581,7 @@ def make_executor(kind: str, scheduler: str | None):
         raise TuningError("--executor dask: expected --scheduler ADDRESS (e.g. tcp://host:8786)")
     client = Client(scheduler)
     nthreads = sum(client.nthreads().values()) or 1
-    return client.get_executor(pure=False), nthreads, client.close
+    return Workers(client.get_executor(pure=False), nthreads, 1, lambda ok: client.close())
 
 
 def add_tune_subcommand(subparsers) -> argparse.ArgumentParser:
@@ -574,8 +600,12 @@ def add_tune_subcommand(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="the optimiser's seed (default 0)")
     p.add_argument("--tuning", type=Path, default=None, metavar="FILE",
                    help="tuning TOML file (default: sims/tuning/default.toml)")
-    p.add_argument("--executor", choices=("local", "dask"), default="local",
-                   help="where candidates are evaluated (default local: batches on this machine's CPUs)")
+    p.add_argument("--executor", choices=("local", "inline", "dask"), default="local",
+                   help="where candidates are evaluated (default local: one worker process per CPU, each "
+                        "running its share of a generation as one batch; inline: this process, one batch "
+                        "on every CPU; dask: a Dask distributed scheduler)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of --executor local (default: one per CPU)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address (--executor dask)")
     return p
 
@@ -588,21 +618,24 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print(f"orthosim tune: error: {msg}", file=sys.stderr)
         return code
 
-    closer = lambda: None  # noqa: E731
+    workers, ok = None, False
     try:
         if args.budget < 4:
             raise TuningError(f"--budget {args.budget}: expected at least 4 candidates")
         tuning = load_tuning(args.tuning)
-        executor, chunks, closer = make_executor(args.executor, args.scheduler)
+        workers = make_executor(args.executor, args.scheduler, args.workers)
         out = args.out or Path("runs") / "tune"
         summary = tune(list(args.scenarios), tuning, budget=args.budget, out=out, seed=args.seed,
-                       executor=executor, chunks=chunks, bar=TuneBar(args.budget))
+                       executor=workers.executor, chunks=workers.chunks, nthread=workers.nthread,
+                       bar=TuneBar(args.budget))
+        ok = True
     except (TuningError, ScenarioError) as exc:
         return error(str(exc), 2)
     except (RunError, RuntimeError, OSError) as exc:
         return error(str(exc), 1)
     finally:
-        closer()
+        if workers is not None:
+            workers.close(ok)
     print(report(summary))
     print(f"\nsearch {summary['search_wall_s']:.0f} s, held-out {summary['held_out_wall_s']:.0f} s; wrote "
           f"{out}/tuning.csv, best.toml, tradeoff.rrd, tuning.json")

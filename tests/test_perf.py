@@ -16,7 +16,7 @@ from orthosim.sims import cli, perf
 TINY = perf.BenchSizes(plugin_steps=200, plugin_repeats=2, closed_loop_s=1.0, recording_s=1.0, batch_s=0.1,
                        batch_sizes=(2, 3), nthread=1)
 ROW_KEYS = ["plugin_step_us", "single_rtf", "single_rtf_recording", "throughput_b1", "throughput_b2",
-            "throughput_b3"]
+            "throughput_b2_workers", "throughput_b3", "throughput_b3_workers"]
 
 
 @pytest.fixture(scope="module")

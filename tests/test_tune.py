@@ -1,5 +1,6 @@
 """orthosim tune (sims/tune.py): the objective uses orthosim run's metrics, best.toml round-trips through
-run_scenario, bad tuning files exit 2 naming the key, and the Dask executor gives the local result."""
+run_scenario, bad tuning files exit 2 naming the key, and the worker-process and Dask executors give the
+in-process result."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from orthosim.sims.api import run_scenario
-from orthosim.sims.scenario import load_scenario
+from orthosim.sims.scenario import ScenarioError, load_scenario
 from orthosim.sims import tune as tune_mod
 
 SHORT = ["duration_s=0.9", "metrics.lock_on_s=0.4"]
@@ -105,7 +106,39 @@ def test_dask_executor_matches_local(tmp_path):
         ev = tune_mod.Evaluator(["tremor-severe", "tremor-voluntary"], tuning, client.get_executor(pure=False),
                                 chunks=2)
         dask_runs = ev.runs(X, [1])
-    for a_list, b_list in zip(local_runs, dask_runs):
-        for a, b in zip(a_list, b_list):
+    _same_runs(local_runs, dask_runs)
+
+
+def _same_runs(a_runs, b_runs) -> None:
+    for a_list, b_list in zip(a_runs, b_runs, strict=True):
+        for a, b in zip(a_list, b_list, strict=True):
             for k, v in a.items():
                 assert (v is None and b[k] is None) or math.isclose(v, b[k], rel_tol=1e-12, abs_tol=1e-15), k
+
+
+def test_worker_processes_match_inline(tmp_path):
+    """`--executor local`: the generation split over 2 spawned workers, one-thread batches, same metrics."""
+    tuning = tune_mod.load_tuning(_tuning_file(tmp_path))
+    X = np.array([[600.0, 500.0], [450.0, 300.0], [700.0, 250.0]])
+    inline = tune_mod.make_executor("inline")
+    assert (inline.chunks, inline.nthread) == (1, 0)
+    want = tune_mod.Evaluator(["tremor-severe", "tremor-voluntary"], tuning, inline.executor).runs(X, [1])
+    workers = tune_mod.make_executor("local", workers=2)
+    try:
+        assert (workers.chunks, workers.nthread) == (2, 1)
+        ev = tune_mod.Evaluator(["tremor-severe", "tremor-voluntary"], tuning, workers.executor,
+                                workers.chunks, nthread=workers.nthread)
+        got = ev.runs(X, [1])
+        # a worker's scenario error reaches this process whole (key and message), not as a pickling error
+        with pytest.raises(ScenarioError, match="duration_s = -1.0: expected") as info:
+            workers.executor.submit(tune_mod.evaluate_members, [("tremor-severe", ["duration_s=-1.0"])], 1).result()
+        assert info.value.key == "duration_s"
+    finally:
+        workers.close(True)
+    _same_runs(want, got)
+
+
+@pytest.mark.parametrize("argv", [["--workers", "0"], ["--workers", "2", "--executor", "inline"]])
+def test_bad_workers_exit_2(tmp_path, capsys, argv):
+    assert _cli(["tremor-severe", "--budget", "5", "--out", str(tmp_path / "o"), *argv]) == 2
+    assert "--workers" in capsys.readouterr().err
