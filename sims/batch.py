@@ -21,7 +21,6 @@ single run of its scenario (tests/test_batch.py holds this to 1e-12).
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import sys
 from collections.abc import Callable, Sequence
@@ -198,6 +197,32 @@ def check_batchable(scenarios: Sequence[Scenario]) -> None:
                                     f"({getattr(s0, name)!r} in {s0.name})")
 
 
+def _member_wearers(scenarios: Sequence[Scenario], times: np.ndarray, geometry: ArmGeometry):
+    """(members, ctrl (T, B, 3)): member i's `make_wearer(scenarios[i], times, geometry, 1)` (angle (T,),
+    velocity (T,), torque (T, 1), frequency (T, 1), ctrl (T, 1, 3)) as views, and the batch's wearer
+    commands. One `make_wearer` call per group of members that share what the wearer depends on besides the
+    seed (tremor and voluntary configs, the scenario file whose folder resolves replay paths)."""
+    groups: dict[tuple, list[int]] = {}
+    for i, s in enumerate(scenarios):
+        groups.setdefault((s.tremor, s.voluntary, s.source), []).append(i)
+    members = [None] * len(scenarios)
+    for idx in groups.values():
+        angle, velocity, torque, freq, ctrl = make_wearer(scenarios[idx[0]], times, geometry, len(idx),
+                                                          seeds=[scenarios[i].seed for i in idx])
+        for j, i in enumerate(idx):
+            members[i] = (angle, velocity, torque[:, j:j + 1], freq[:, j:j + 1], ctrl[:, j:j + 1])
+    # one group (the usual batch): its commands are the batch's; else the members' in order
+    return members, ctrl if len(groups) == 1 else np.concatenate([m[4] for m in members], axis=1)
+
+
+def _member_view(batch_obj, arrays: Sequence[str], sl: slice, **fields):
+    """A shallow copy of `batch_obj` whose `arrays` (T, B, ...) are the member's (T, 1, ...) views `sl`,
+    with `fields` set."""
+    member = object.__new__(type(batch_obj))
+    vars(member).update(vars(batch_obj), **{name: getattr(batch_obj, name)[:, sl] for name in arrays}, **fields)
+    return member
+
+
 def simulate_batch(scenarios: Sequence[Scenario], *, nthread: int = 0,
                    progress: Callable[[int, int], None] | None = None,
                    model: mujoco.MjModel | None = None) -> list[Simulation]:
@@ -222,10 +247,9 @@ def simulate_batch(scenarios: Sequence[Scenario], *, nthread: int = 0,
     dt = s0.control_dt_s
     geometry = ArmGeometry.from_model(model, plant)
     # per member (angle (T,), velocity (T,), torque, frequency (T, 1), wearer_ctrl (T, 1, 3)), kept for its
-    # WearerRun; the loop needs the commands of the whole batch
-    members = [make_wearer(s, times, geometry, 1) for s in scenarios]
+    # WearerRun; the loop needs the commands of the whole batch (T, B, 3)
+    members, ctrl = _member_wearers(scenarios, times, geometry)
     angle0 = np.array([m[0][0] for m in members])  # (B,) the voluntary target at the first tick
-    ctrl = np.concatenate([m[4] for m in members], axis=1)  # (T, B, 3)
     vent = s0.orthosis_mode == "off"
 
     _, estimation = _wearer_modules()
@@ -254,20 +278,13 @@ def simulate_batch(scenarios: Sequence[Scenario], *, nthread: int = 0,
         plant, controller, sensors, estimator, suppressor, refs, ctrl, geometry, nstep, vent=vent,
         progress=progress)
     unstable = np.asarray(rec.unstable, dtype=bool)
-    batch_arrays = [name for name, value in vars(rec).items() if isinstance(value, np.ndarray) and value.ndim >= 2]
+    rec_arrays, ref_arrays = ([name for name, value in vars(x).items() if isinstance(value, np.ndarray)
+                               and value.ndim >= 2] for x in (rec, refs))  # the (T, B, ...) arrays
     out = []
     for i, s in enumerate(scenarios):
         sl = slice(i, i + 1)
-        r = copy.copy(rec)
-        for name in batch_arrays:
-            setattr(r, name, getattr(rec, name)[:, sl])
-        r.time_s = rec.time_s.copy()
-        r.unstable = bool(unstable[i])
-        rf = copy.copy(refs)
-        for name in ("force_n", "force_rate_n_s", "force_accel_n_s2", "stiffness_n_m", "stiffness_rate_n_m_s",
-                     "stiffness_accel_n_m_s2", "load_position_m"):
-            setattr(rf, name, getattr(refs, name)[:, sl])
-        rf.mean_stiffness_n_m = float(base_k[i])
+        r = _member_view(rec, rec_arrays, sl, time_s=rec.time_s.copy(), unstable=bool(unstable[i]))
+        rf = _member_view(refs, ref_arrays, sl, mean_stiffness_n_m=float(base_k[i]))
         sim = Simulation(r, rf, params, model, nstep, s, None)
         sim.wearer = WearerRun(*members[i], geometry, wrist_meas[:, sl], est_x[:, sl], est_f[:, sl], est_a[:, sl])
         out.append(sim)

@@ -738,11 +738,16 @@ def _wearer_modules():
     return wearer, tremor_estimation
 
 
-def make_wearer(scenario: Scenario, times: np.ndarray, geometry: ArmGeometry, batch_size: int = 1):
+def make_wearer(scenario: Scenario, times: np.ndarray, geometry: ArmGeometry, batch_size: int = 1, *,
+                seeds: list[int] | None = None):
     """Voluntary trajectory and tremor torque for every tick, and the wearer's actuator commands.
 
     The muscles track the voluntary target plus the offset that holds it against gravity and the passive
-    springs (`ArmGeometry`); they know nothing of the tremor. The tremor torque is zero before t = 0."""
+    springs (`ArmGeometry`); they know nothing of the tremor. The tremor torque is zero before t = 0.
+    Member b's tremor draws from `member_rng(scenario.seed, b)`; with `seeds` (batch_size of them) member b
+    is instead the single run of `scenario` with seed seeds[b] (stream `member_rng(seeds[b], 0)`), so batch
+    members that differ only in their seed share one call. Returns (angle (T,), velocity (T,), torque (T, B),
+    frequency (T, B), ctrl (T, B, 3))."""
     wearer, _ = _wearer_modules()
     try:
         tremor_cfg = wearer.TremorConfig(**dict(scenario.tremor))
@@ -757,7 +762,8 @@ def make_wearer(scenario: Scenario, times: np.ndarray, geometry: ArmGeometry, ba
     t_on = times[on]
     try:
         angle_on, velocity_on = wearer.voluntary_trajectory(voluntary_cfg, t_on, base_dir=base_dir)
-        signal = wearer.tremor_torque(tremor_cfg, t_on, batch_size, scenario.seed, base_dir=base_dir)
+        rng = {"seed": scenario.seed} if seeds is None else {"streams": [wearer.member_rng(s, 0) for s in seeds]}
+        signal = wearer.tremor_torque(tremor_cfg, t_on, batch_size, base_dir=base_dir, **rng)
     except (OSError, ValueError) as exc:
         raise ScenarioError("tremor", message=f"tremor/voluntary: {exc}") from None
     angle_on = np.asarray(angle_on, dtype=float).reshape(len(t_on))

@@ -26,7 +26,9 @@ Tremor kinds (`TremorConfig.kind`):
   differentiation from amplifying the sensor noise. `frequency_hz` and `amplitude_nm` are NaN.
 
 Seeds: member b of a batch draws from `numpy.random.default_rng(SeedSequence(seed, spawn_key=(b,)))`, so
-every member is an independent stream and member b is the same whatever the batch size.
+every member is an independent stream and member b is the same whatever the batch size. Alternatively the
+caller hands every member its stream (`tremor_torque(..., streams=...)`): `member_rng(seeds[i], 0)` makes
+member i the single run with seed seeds[i], so members of different seeds are generated in one call.
 
 Voluntary kinds (`VoluntaryConfig.kind`, an angle target in rad, flexion positive, about the neutral
 posture; the loop adds the gravity offset of the muscle target, models/README.md): ``"hold"``, ``"sine"``
@@ -288,13 +290,28 @@ def ou_process(times_s: np.ndarray, sigma: float, correlation_s: float, normals:
     return x
 
 
-def _model(config: TremorConfig, t: np.ndarray, batch_size: int, seed: int) -> TremorSignal:
+def _member_streams(batch_size: int, seed, streams) -> list[np.random.Generator]:
+    """Each member's random stream: `streams` as given (one per member), else `member_rng(seed, b)`."""
+    if (seed is None) == (streams is None):
+        raise ValueError("tremor: expected exactly one of a seed and the members' streams")
+    if streams is None:
+        return [member_rng(seed, b) for b in range(batch_size)]
+    streams = list(streams)
+    if len(streams) != batch_size:
+        raise ValueError(f"tremor streams: expected one per member (batch_size = {batch_size}), "
+                         f"got {len(streams)}")
+    if not all(isinstance(s, np.random.Generator) for s in streams):
+        raise ValueError("tremor streams: expected numpy.random.Generator objects")
+    return streams
+
+
+def _model(config: TremorConfig, t: np.ndarray, streams: list[np.random.Generator]) -> TremorSignal:
     c = config
     n_t = len(t)
+    batch_size = len(streams)
     phase0 = np.empty(batch_size)
     normals = np.empty((2, batch_size, n_t))  # member-major while drawing and filtering (speed)
-    for b in range(batch_size):  # one stream per member; the rest is vectorised over the batch
-        rng = member_rng(seed, b)
+    for b, rng in enumerate(streams):  # one stream per member; the rest is vectorised over the batch
         phase0[b] = rng.uniform(0.0, 2 * np.pi)
         normals[:, b, :] = rng.standard_normal((2, n_t))
     drift = ou_process(t, c.drift_sigma_hz, c.drift_correlation_s, normals[0].T).T
@@ -308,7 +325,7 @@ def _model(config: TremorConfig, t: np.ndarray, batch_size: int, seed: int) -> T
     return TremorSignal(np.ascontiguousarray(torque.T), np.ascontiguousarray(f.T), np.ascontiguousarray(a.T))
 
 
-def _noise(config: TremorConfig, t: np.ndarray, batch_size: int, seed: int) -> TremorSignal:
+def _noise(config: TremorConfig, t: np.ndarray, streams: list[np.random.Generator]) -> TremorSignal:
     dt = np.diff(t)
     if t.size < 2 or not np.allclose(dt, dt[0], rtol=1e-6, atol=0):
         raise ValueError("tremor kind 'noise': expected uniformly spaced tick times (at least 2)")
@@ -321,9 +338,9 @@ def _noise(config: TremorConfig, t: np.ndarray, batch_size: int, seed: int) -> T
     impulse = scipy.signal.sosfilt(sos, np.r_[1.0, np.zeros(int(20 * fs / lo))])
     noise_gain = math.sqrt(float(np.sum(impulse**2)))  # RMS of the output for unit white input
     warm = int(round(_NOISE_WARMUP_S * fs))
-    torque = np.empty((t.size, batch_size))
-    for b in range(batch_size):
-        white = member_rng(seed, b).standard_normal(warm + t.size)
+    torque = np.empty((t.size, len(streams)))
+    for b, rng in enumerate(streams):
+        white = rng.standard_normal(warm + t.size)
         torque[:, b] = scipy.signal.sosfilt(sos, white)[warm:] * (config.amplitude_nm / noise_gain)
     return TremorSignal(torque, np.full_like(torque, np.nan),
                         np.full_like(torque, math.sqrt(2) * config.amplitude_nm))
@@ -353,19 +370,25 @@ def _replay(config: TremorConfig, t: np.ndarray, batch_size: int, base_dir) -> T
     return TremorSignal(torque, nan, nan.copy())
 
 
-def tremor_torque(config: TremorConfig, times_s, batch_size: int, seed: int, *, base_dir=None) -> TremorSignal:
+def tremor_torque(config: TremorConfig, times_s, batch_size: int, seed: int | None = None, *,
+                  streams=None, base_dir=None) -> TremorSignal:
     """The tremor torque (N·m) at the wrist at every tick time `times_s` (T,) for `batch_size` members.
 
     Member b uses the random stream (seed, b) (`member_rng`): independent members, and the same member is
-    identical whatever the batch size. `base_dir` resolves a relative replay path (the scenario's folder).
+    identical whatever the batch size. Or, instead of `seed`, `streams`: one `numpy.random.Generator` per
+    member (batch_size of them, a ValueError otherwise), which member b draws from (and advances); e.g.
+    ``[member_rng(s, 0) for s in seeds]`` gives member i the torque of `tremor_torque(config, times_s, 1,
+    seeds[i])`. A replay draws nothing (the same trace for every member). `base_dir` resolves a relative
+    replay path (the scenario's folder).
     """
     t = _check_times(times_s)
     if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
         raise ValueError(f"batch_size = {batch_size!r}: expected an integer >= 1")
+    members = _member_streams(int(batch_size), seed, streams)
     if config.kind == "model":
-        return _model(config, t, int(batch_size), seed)
+        return _model(config, t, members)
     if config.kind == "noise":
-        return _noise(config, t, int(batch_size), seed)
+        return _noise(config, t, members)
     return _replay(config, t, int(batch_size), base_dir)
 
 

@@ -48,6 +48,21 @@ def test_members_with_their_own_seed_profile_and_scenario():
         _assert_same(simulation_traces(simulate(s)), simulation_traces(sim))
 
 
+def test_members_with_their_own_seed_and_tremor_equal_single_runs():
+    """Members grouped by their wearer (one tremor call per tremor config, the groups interleaved) still
+    reproduce their single runs."""
+    quick = ["duration_s=0.2", "metrics.lock_on_s=0.1", "metrics.transient_s=0.1"]
+    members = [load_scenario("tremor-severe", quick + [f"seed={seed}", f"tremor.frequency_hz={f0}"])
+               for seed, f0 in ((1, 5.0), (2, 8.0), (3, 5.0), (1, 8.0), (4, 5.0))]
+    sims = simulate_batch(members)
+    singles = [simulation_traces(simulate(s)) for s in members]
+    for single, sim in zip(singles, sims):
+        _assert_same(single, simulation_traces(sim))
+    torque = [np.asarray(single["tremor_torque_nm"]) for single in singles]
+    assert not np.allclose(torque[0], torque[3])  # same seed, other frequency
+    assert not np.allclose(torque[1], torque[3])  # same frequency, other seed
+
+
 def test_off_batch_and_metrics_match_run_scenario():
     """run_batch (baselines as a batch of their own) gives orthosim run's metrics."""
     s = load_scenario("tremor-severe", ["duration_s=1.0", "metrics.lock_on_s=0.4"])

@@ -9,6 +9,7 @@ from orthosim.sims.wearer import (
     DATA_DIR,
     TremorConfig,
     VoluntaryConfig,
+    member_rng,
     ou_process,
     tremor_torque,
     voluntary_trajectory,
@@ -76,6 +77,24 @@ def test_seed_repeats_and_members_independent():
     np.testing.assert_array_equal(single[:, 0], a[:, 0])  # member 0 does not depend on the batch size
     r = np.corrcoef(a.T)
     assert np.all(np.abs(r[np.triu_indices(3, 1)]) < 0.5)
+
+
+@pytest.mark.parametrize("kind", ["model", "noise", "replay"])
+def test_streams_give_each_member_its_single_run(kind):
+    """streams = [member_rng(s, 0) for s in seeds]: member i is the single run with seed seeds[i], bit for bit
+    (an odd tick count, so members do not start at a vector boundary); one stream per member or an error."""
+    cfg = TremorConfig(kind=kind, path="tremor-replay.csv" if kind == "replay" else None)
+    t = T20[:1001]
+    seeds = [5, 0, 123456, 5, 7]
+    batch = tremor_torque(cfg, t, len(seeds), streams=[member_rng(s, 0) for s in seeds])
+    for i, seed in enumerate(seeds):
+        single = tremor_torque(cfg, t, 1, seed)
+        for name in ("torque_nm", "frequency_hz", "amplitude_nm"):
+            np.testing.assert_array_equal(getattr(batch, name)[:, i], getattr(single, name)[:, 0])
+    with pytest.raises(ValueError, match=r"one per member \(batch_size = 5\), got 4"):
+        tremor_torque(cfg, t, 5, streams=[member_rng(s, 0) for s in seeds[:4]])
+    with pytest.raises(ValueError, match="exactly one of"):
+        tremor_torque(cfg, t, 1, 3, streams=[member_rng(3, 0)])
 
 
 def test_noise_kind_band_and_rms():
