@@ -299,12 +299,23 @@ def pareto_mask(points: np.ndarray) -> np.ndarray:
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    names = list(rows[0])
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=names)
+    """tuning.csv, whole or not at all."""
+    from orthosim.sims.traces import atomic_write
+
+    def write(f) -> None:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+    atomic_write(path, write)
+
+
+def write_text(path: Path, text: str) -> None:
+    """A text output, whole or not at all."""
+    from orthosim.sims.traces import atomic_write
+
+    atomic_write(path, lambda f: f.write(text))
 
 
 def _toml_value(v: Any) -> str:
@@ -355,9 +366,12 @@ def scenario_file(name: str, overrides: list[str], title: str) -> str:
 
 def write_tradeoff(path: Path, rows: list[dict[str, Any]], best_index: int, default_index: int) -> None:
     """Rerun recording of the trade-off: two 2D views (reduction vs resistance, reduction vs air),
-    candidates coloured by objective, the Pareto front (over all three) in red, best and default marked."""
+    candidates coloured by objective, the Pareto front (over all three) in red, best and default marked.
+    Written to ``<path>.partial`` and renamed when complete (removed on any exception)."""
     import rerun as rr
     import rerun.blueprint as rrb
+
+    from orthosim.sims.recording import commit_recording, partial_path
 
     pts = np.array([[r[f"mean.{k}"] for k in TRADE] for r in rows], dtype=float)
     obj = np.array([r["objective"] for r in rows], dtype=float)
@@ -372,29 +386,36 @@ def write_tradeoff(path: Path, rows: list[dict[str, Any]], best_index: int, defa
         rrb.Spatial2DView(origin=f"/{v}", name=f"tremor reduction dB (−y) vs {label}")
         for v, (_, label) in views.items()]))
     rec = rr.RecordingStream("orthosim_tune")
-    rec.save(str(path), default_blueprint=blueprint)
-    for view, (col, label) in views.items():
-        # screen y grows downwards: plot −dB so that more reduction is higher
-        xy = np.column_stack([pts[:, col], -pts[:, 0]])
-        scale = np.array([1.0 if col == 1 else 0.1, 1.0 / 20.0])  # comparable axes: ~1 N, ~10 SLPM, ~20 dB
-        xy_s = (xy * scale)[ok]
-        rec.log(f"{view}/candidates", rr.Points2D(xy_s, colors=colors[ok], radii=0.004,
-                                                  labels=[f"#{r['candidate']} J={r['objective']:.2f}"
-                                                          for r, k in zip(rows, ok) if k]))
-        f = front & ok
-        order = np.argsort(xy[f, 0])
-        rec.log(f"{view}/pareto", rr.Points2D((xy * scale)[f], colors=[255, 40, 40], radii=0.008))
-        rec.log(f"{view}/pareto_line", rr.LineStrips2D([(xy * scale)[f][order]], colors=[255, 40, 40]))
-        for idx, name, color in ((best_index, "best", [255, 215, 0]), (default_index, "default", [255, 255, 255])):
-            if ok[idx]:
-                rec.log(f"{view}/{name}", rr.Points2D((xy * scale)[idx:idx + 1], colors=[color], radii=0.012,
-                                                      labels=[f"{name}: {pts[idx, 0]:.1f} dB, {pts[idx, 1]:.2f} N, "
-                                                              f"{pts[idx, 2]:.2f} SLPM"]))
-        rec.log(f"{view}/axes", rr.TextDocument(
-            f"x: {label} (scaled ×{scale[0]:g}), y: −tremor reduction dB (×{scale[1]:g}); red: Pareto front "
-            "over (reduction, resistance, air); gold: best objective; white: default profile"), static=True)
-    rec.flush()
-    rec.disconnect()
+    tmp = partial_path(path)
+    try:
+        rec.save(str(tmp), default_blueprint=blueprint)
+        for view, (col, label) in views.items():
+            # screen y grows downwards: plot −dB so that more reduction is higher
+            xy = np.column_stack([pts[:, col], -pts[:, 0]])
+            scale = np.array([1.0 if col == 1 else 0.1, 1.0 / 20.0])  # comparable axes: ~1 N, ~10 SLPM, ~20 dB
+            xy_s = (xy * scale)[ok]
+            rec.log(f"{view}/candidates", rr.Points2D(xy_s, colors=colors[ok], radii=0.004,
+                                                      labels=[f"#{r['candidate']} J={r['objective']:.2f}"
+                                                              for r, k in zip(rows, ok) if k]))
+            f = front & ok
+            order = np.argsort(xy[f, 0])
+            rec.log(f"{view}/pareto", rr.Points2D((xy * scale)[f], colors=[255, 40, 40], radii=0.008))
+            rec.log(f"{view}/pareto_line", rr.LineStrips2D([(xy * scale)[f][order]], colors=[255, 40, 40]))
+            for idx, name, color in ((best_index, "best", [255, 215, 0]), (default_index, "default", [255, 255, 255])):
+                if ok[idx]:
+                    rec.log(f"{view}/{name}", rr.Points2D((xy * scale)[idx:idx + 1], colors=[color], radii=0.012,
+                                                          labels=[f"{name}: {pts[idx, 0]:.1f} dB, {pts[idx, 1]:.2f} N, "
+                                                                  f"{pts[idx, 2]:.2f} SLPM"]))
+            rec.log(f"{view}/axes", rr.TextDocument(
+                f"x: {label} (scaled ×{scale[0]:g}), y: −tremor reduction dB (×{scale[1]:g}); red: Pareto front "
+                "over (reduction, resistance, air); gold: best objective; white: default profile"), static=True)
+        rec.flush()
+        rec.disconnect()  # writes the footer
+        commit_recording(path)
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -485,9 +506,9 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
         text = scenario_file(name, tuned_overrides,
                              f"orthosim tune: best of {len(ev.rows)} candidates on {', '.join(scenarios)} "
                              f"(objective {best['objective']:.4g}, candidate #{best['candidate']})")
-        (out / f"best-{Path(name).stem}.toml").write_text(text)
+        write_text(out / f"best-{Path(name).stem}.toml", text)
         if i == 0:
-            (out / "best.toml").write_text(text)
+            write_text(out / "best.toml", text)
     default_index = 0 if default_in else best["candidate"]
     write_tradeoff(out / "tradeoff.rrd", ev.rows, best["candidate"], default_index)
     summary = {
@@ -498,7 +519,7 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
         "default_candidate": ev.rows[0] if default_in else None, "held_out": held_rows,
         "search_wall_s": search_s, "held_out_wall_s": held_s,
     }
-    (out / "tuning.json").write_text(json.dumps(summary, indent=2, default=float))
+    write_text(out / "tuning.json", json.dumps(summary, indent=2, default=float))
     return summary
 
 
@@ -633,6 +654,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
         return error(str(exc), 2)
     except (RunError, RuntimeError, OSError) as exc:
         return error(str(exc), 1)
+    except KeyboardInterrupt:
+        return error("interrupted; the workers were stopped (outputs are written only at the end)", 130)
     finally:
         if workers is not None:
             workers.close(ok)

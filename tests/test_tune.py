@@ -142,3 +142,41 @@ def test_worker_processes_match_inline(tmp_path):
 def test_bad_workers_exit_2(tmp_path, capsys, argv):
     assert _cli(["tremor-severe", "--budget", "5", "--out", str(tmp_path / "o"), *argv]) == 2
     assert "--workers" in capsys.readouterr().err
+
+
+def test_outputs_are_whole_or_absent(tmp_path, monkeypatch):
+    """tradeoff.rrd is written under .partial and renamed when complete; a failure leaves neither."""
+    import rerun as rr
+
+    rows = [{"candidate": i, "objective": -float(i), **{f"mean.{k}": 1.0 + i for k in tune_mod.TRADE}}
+            for i in range(3)]
+    path = tmp_path / "tradeoff.rrd"
+    tune_mod.write_tradeoff(path, rows, 2, 0)
+    assert path.stat().st_size > 0 and not list(tmp_path.glob("*.partial"))
+
+    def broken(self, *args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(rr.RecordingStream, "log", broken)
+    again = tmp_path / "again.rrd"
+    with pytest.raises(RuntimeError, match="disk full"):
+        tune_mod.write_tradeoff(again, rows, 2, 0)
+    assert not again.exists() and not list(tmp_path.glob("*.partial"))
+    tune_mod.write_csv(tmp_path / "t.csv", rows)
+    assert (tmp_path / "t.csv").read_text().startswith("candidate,objective,")
+
+
+def test_ctrl_c_exits_130_and_stops_the_workers(tmp_path, monkeypatch, capsys):
+    closed = []
+
+    def fake_make_executor(kind, scheduler=None, workers=None):
+        return tune_mod.Workers(tune_mod.InlineExecutor(), 1, 0, closed.append)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tune_mod, "make_executor", fake_make_executor)
+    monkeypatch.setattr(tune_mod, "tune", interrupted)
+    assert _cli(["tremor-severe", "--budget", "5", "--out", str(tmp_path / "o")]) == 130
+    assert closed == [False]  # stopped now, not waited for
+    assert "interrupted" in capsys.readouterr().err
