@@ -613,7 +613,7 @@ def add_tune_subcommand(subparsers) -> argparse.ArgumentParser:
                     "in a tuning TOML file, docs/tuning.md) with differential evolution on batched closed "
                     "loops; re-evaluate tuned vs default on held-out seeds. Writes DIR/tuning.csv, "
                     "DIR/best.toml, DIR/tradeoff.rrd, DIR/tuning.json. Exit status: 0 done, 1 a run failed, "
-                    "2 bad input.")
+                    "2 bad input, 130 interrupted.")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="built-in names or scenario .toml paths")
     p.add_argument("--budget", type=int, default=160, metavar="N",
                    help="candidates to evaluate, each on every scenario and tuning seed (default 160)")
