@@ -452,6 +452,36 @@ def _finish(rec: Recording, refs: ReferenceTable, plant, progress) -> None:
     rec.unstable = plant.unstable()
 
 
+class _Ticks:
+    """What both loops share around their control law: the recording, the tick times, the vent output,
+    `read(k)` (the plant's state at tick k, shown to the pose sampler) and `end(k)` (N physics steps, the
+    guard, progress)."""
+
+    def __init__(self, plant, refs: ReferenceTable, nstep: int, progress, sampler):
+        self.n = n = len(refs.times_s)
+        b = plant.batch_size
+        self.rec = Recording(n, b)
+        self.vent_out = ControlOutput(np.full((b, 2), VENT_COMMAND), np.full((b, 2), np.nan), np.zeros(b, bool))
+        self.times = refs.times_s.tolist()
+        self._plant, self._read, self._advance, self._nstep = plant, plant.read, plant.advance, nstep
+        self._guard, self._guard_every, self._dt_tick = make_guard(plant, nstep)
+        self._sample = None if sampler is None else sampler.maybe_record
+        self._progress, self._every = progress, max(1, n // 200)
+
+    def read(self, k: int) -> PlantState:
+        s = self._read()
+        if self._sample is not None:
+            self._sample(self.times[k], self._plant.data)
+        return s
+
+    def end(self, k: int) -> None:
+        self._advance(self._nstep)
+        if self._guard is not None and (k % self._guard_every == self._guard_every - 1 or k == self.n - 1):
+            self._guard(self.times[k] + self._dt_tick)
+        if self._progress is not None and k % self._every == 0:
+            self._progress(k, self.n)
+
+
 def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, vent: bool = False,
              load_commands: np.ndarray | None = None,
              progress: Callable[[int, int], None] | None = None, sampler=None, faults=None) -> Recording:
@@ -463,22 +493,14 @@ def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, ve
     called every ~0.5 % of the run. `sampler.maybe_record(time_s, data)` (a `recording.PoseSampler`)
     sees the plant's MjData each tick right after `read`, when kinematics describe the tick's time.
     The plant must be reset already."""
-    n = len(refs.times_s)
-    b = plant.batch_size
-    rec = Recording(n, b)
-    every = max(1, n // 200)
-    vent_out = ControlOutput(np.full((b, 2), VENT_COMMAND), np.full((b, 2), np.nan), np.zeros(b, bool))
-    read, apply, advance, record = plant.read, plant.apply, plant.advance, rec.record
+    ticks = _Ticks(plant, refs, nstep, progress, sampler)
+    rec, times, vent_out = ticks.rec, ticks.times, ticks.vent_out
+    read, end, apply, record = ticks.read, ticks.end, plant.apply, rec.record
     at = refs.at
     measure = None if vent else sensors.measure
     step = None if vent else controller.step
-    times = refs.times_s.tolist()
-    guard, guard_every, dt_tick = make_guard(plant, nstep)
-    sample = None if sampler is None else sampler.maybe_record
-    for k in range(n):
-        s = read()
-        if sample is not None:
-            sample(times[k], plant.data)
+    for k in range(ticks.n):
+        s = read(k)
         if vent:
             meas, out = None, vent_out
         else:
@@ -490,11 +512,7 @@ def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, ve
                 out = faults.command(k, out)
         apply(out.valve_command, None if load_commands is None else load_commands[k])
         record(k, s, out, meas)
-        advance(nstep)
-        if guard is not None and (k % guard_every == guard_every - 1 or k == n - 1):
-            guard(times[k] + dt_tick)
-        if progress is not None and k % every == 0:
-            progress(k, n)
+        end(k)
     _finish(rec, refs, plant, progress)
     return rec
 
@@ -809,26 +827,18 @@ def run_tremor_loop(plant: ForearmPlant, controller, sensors, estimator, suppres
     With `vent` the valves get −1 and no controller or strategy runs, but sensors and estimator still do
     (the estimator's open-loop behaviour is then in the recording). Returns (Recording, estimate arrays
     (T, B) ×4: measured wrist angle, tremor, frequency, amplitude)."""
-    n = len(refs.times_s)
-    b = plant.batch_size
-    rec = Recording(n, b)
-    est_x, est_f, est_a, wrist_meas = (np.full((n, b), np.nan) for _ in range(4))
-    every = max(1, n // 200)
-    vent_out = ControlOutput(np.full((b, 2), VENT_COMMAND), np.full((b, 2), np.nan), np.zeros(b, bool))
-    read, apply, advance, record = plant.read, plant.apply, plant.advance, rec.record
+    ticks = _Ticks(plant, refs, nstep, progress, sampler)
+    rec, times, vent_out = ticks.rec, ticks.times, ticks.vent_out
+    est_x, est_f, est_a, wrist_meas = (np.full((ticks.n, plant.batch_size), np.nan) for _ in range(4))
+    read, end, apply, record = ticks.read, ticks.end, plant.apply, rec.record
     measure, update = sensors.measure, estimator.update
     step = None if vent else controller.step
     suppress = None if vent else suppressor.step
     store = refs.store
     g_xp, g_q, g_arm = geometry.xp_m, geometry.wrist_rad, geometry.moment_arm_m
     interp = np.interp
-    times = refs.times_s.tolist()
-    guard, guard_every, dt_tick = make_guard(plant, nstep)
-    sample = None if sampler is None else sampler.maybe_record
-    for k in range(n):
-        s = read()
-        if sample is not None:
-            sample(times[k], plant.data)
+    for k in range(ticks.n):
+        s = read(k)
         meas = measure(times[k], s.pressure_pa, s.piston_position_m)
         if faults is not None:  # `faults.FaultSchedule`: sensor faults, plant fault inputs
             meas = faults.measurement(k, meas)
@@ -848,11 +858,7 @@ def run_tremor_loop(plant: ForearmPlant, controller, sensors, estimator, suppres
         record(k, s, out, meas)
         wrist_meas[k] = wrist
         est_x[k], est_f[k], est_a[k] = est.tremor, est.frequency_hz, est.amplitude
-        advance(nstep)
-        if guard is not None and (k % guard_every == guard_every - 1 or k == n - 1):
-            guard(times[k] + dt_tick)
-        if progress is not None and k % every == 0:
-            progress(k, n)
+        end(k)
     _finish(rec, refs, plant, progress)
     return rec, (wrist_meas, est_x, est_f, est_a)
 
