@@ -272,7 +272,30 @@ def _make_step_kernel(digest: str):
 _step_kernel = _make_step_kernel(_k.sources_digest(_k, _desired, _observer, sys.modules[__name__]))
 
 
-class BacksteppingController:
+class SlidingPressureController:
+    """What the two sliding-mode pressure controllers (backstepping-SMC here, the valve-blind SMC of
+    control/baselines.py) set up alike: the options, the nominal model with the options' α's, RT, the
+    eq. 17 desired-pressure map, the kernel's model constants, the anti-windup bound of λ∫e1 (eq. 21) as a
+    bound on ∫e1, and the integrator state (B, 2)."""
+
+    def __init__(self, params: PneumaticParams, dt_s: float, options):
+        if not dt_s > 0:
+            raise ValueError(f"dt_s = {dt_s!r}: expected a control period > 0")
+        self.options = o = options
+        self.params = params
+        self.model = params.with_values(alpha_in=o.alpha_in, alpha_out=o.alpha_out, alpha_volume=o.alpha_volume)
+        self.dt_s = dt_s
+        self.rt = params.gas.gas_constant * params.gas.temperature
+        self.desired = DesiredPressureMap(params, o.pressure_margin_pa)
+        self._model_constants = _k.constants_array(kernel_constants(self.model))
+        self._integral_limit = o.integral_limit_pa / o.lambda_1_s if o.lambda_1_s > 0 else np.inf
+
+    def reset(self, batch_size: int) -> None:
+        self.batch_size = batch_size
+        self.integral = np.zeros((batch_size, 2))  # ∫e1 dt per chamber (eq. 21), Pa·s
+
+
+class BacksteppingController(SlidingPressureController):
     """Backstepping-SMC force/stiffness controller (implements `orthosim.control.types.Controller`).
 
     `params` is the plant's nominal parameter set; the controller replaces its α's by the options'.
@@ -283,30 +306,20 @@ class BacksteppingController:
 
     def __init__(self, params: PneumaticParams, dt_s: float, options: BacksteppingOptions | None = None,
                  batch_size: int = 1):
-        if not dt_s > 0:
-            raise ValueError(f"dt_s = {dt_s!r}: expected a control period > 0")
-        self.options = opts = options or BacksteppingOptions()
-        self.params = params
-        self.model = params.with_values(alpha_in=opts.alpha_in, alpha_out=opts.alpha_out,
-                                        alpha_volume=opts.alpha_volume)
-        self.dt_s = dt_s
-        self.rt = params.gas.gas_constant * params.gas.temperature
+        super().__init__(params, dt_s, options or BacksteppingOptions())
+        o = self.options
         self.tau = params.valve.valve_tau
         self.area_max = float(valve_area(params, 1.0))
-        self.desired = DesiredPressureMap(params, opts.pressure_margin_pa)
         self.observer = SpoolObserver(self.tau, dt_s, batch_size)
-        o = opts
-        lim = o.integral_limit_pa / o.lambda_1_s if o.lambda_1_s > 0 else np.inf
-        self._model_constants = _k.constants_array(kernel_constants(self.model))
         self._gains = np.array([o.lambda_1_s, o.eta_1_pa_s, o.phi_1_pa, o.eta_2_m2_s, o.phi_2_m2,
-                                o.cross_weight_m4_pa2, o.area_slope_floor_m2, o.mu_floor_fraction, lim,
-                                dt_s, self.tau, self.area_max, _sonic_flux_per_pa(self.model),
-                                self.observer.decay, o.alpha_in, o.alpha_out, o.alpha_volume])
+                                o.cross_weight_m4_pa2, o.area_slope_floor_m2, o.mu_floor_fraction,
+                                self._integral_limit, dt_s, self.tau, self.area_max,
+                                _sonic_flux_per_pa(self.model), self.observer.decay, o.alpha_in, o.alpha_out,
+                                o.alpha_volume])
         self.reset(batch_size)
 
     def reset(self, batch_size: int) -> None:
-        self.batch_size = batch_size
-        self.integral = np.zeros((batch_size, 2))  # ∫e1 dt per chamber (eq. 21), Pa·s
+        super().reset(batch_size)
         self.observer.reset(batch_size)
         self._diag = None
 

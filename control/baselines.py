@@ -20,11 +20,10 @@ import numpy as np
 
 from orthosim.actuator import PneumaticParams, unsigned_valve_area
 from orthosim.actuator import kernels as _k
-from orthosim.actuator.model import kernel_constants
 from orthosim.control import backstepping as _backstepping
 from orthosim.control import desired as _desired
-from orthosim.control.backstepping import (_sonic_flux_per_pa, flow_branch_one, requested_rate,
-                                           step_inputs, virtual_area)
+from orthosim.control.backstepping import (SlidingPressureController, _sonic_flux_per_pa, flow_branch_one,
+                                           requested_rate, step_inputs, virtual_area)
 from orthosim.control.desired import DesiredPressureMap, desired_one
 from orthosim.control.options import check_option_fields
 from orthosim.control.types import ControlOutput, Measurement, Reference
@@ -101,32 +100,18 @@ def _make_smc_kernel(digest: str):
     return smc_step
 
 
-class ValveBlindSMC:
+class ValveBlindSMC(SlidingPressureController):
     """Shen & Goldfarb-style SMC: β of eq. 23 through the inverse static area curve, u = Av⁻¹(β).
     A tick is one compiled kernel (`smc_step`) over batch × chamber."""
 
     def __init__(self, params: PneumaticParams, dt_s: float, options: SMCOptions | None = None,
                  batch_size: int = 1):
-        if not dt_s > 0:
-            raise ValueError(f"dt_s = {dt_s!r}: expected a control period > 0")
-        self.options = opts = options or SMCOptions()
-        self.params = params
-        self.model = params.with_values(alpha_in=opts.alpha_in, alpha_out=opts.alpha_out,
-                                        alpha_volume=opts.alpha_volume)
-        self.dt_s = dt_s
-        self.rt = params.gas.gas_constant * params.gas.temperature
+        super().__init__(params, dt_s, options or SMCOptions())
+        o = self.options
         self.area_table, self.s_table = inverse_area_table(params)
-        self.desired = DesiredPressureMap(params, opts.pressure_margin_pa)
-        o = opts
-        lim = o.integral_limit_pa / o.lambda_1_s if o.lambda_1_s > 0 else np.inf
-        self._model_constants = _k.constants_array(kernel_constants(self.model))
-        self._gains = np.array([o.lambda_1_s, o.eta_pa_s, o.phi_pa, o.mu_floor_fraction, lim, dt_s,
-                                _sonic_flux_per_pa(self.model), o.alpha_in, o.alpha_out, o.alpha_volume])
+        self._gains = np.array([o.lambda_1_s, o.eta_pa_s, o.phi_pa, o.mu_floor_fraction, self._integral_limit,
+                                dt_s, _sonic_flux_per_pa(self.model), o.alpha_in, o.alpha_out, o.alpha_volume])
         self.reset(batch_size)
-
-    def reset(self, batch_size: int) -> None:
-        self.batch_size = batch_size
-        self.integral = np.zeros((batch_size, 2))
 
     def step(self, measurement: Measurement, reference: Reference) -> ControlOutput:
         b = self.batch_size
