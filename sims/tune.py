@@ -43,7 +43,7 @@ WEIGHTABLE = ("tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db"
               "air_mean_slpm", "air_total_g", "peak_force_n", "clipped_fraction")
 # written to tuning.csv per scenario
 REPORTED = ("tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db", "resistance_n_rms",
-            "voluntary_error_deg", "air_mean_slpm", "peak_force_n", "clipped_fraction", "stable")
+            "voluntary_error_deg", "air_mean_slpm", "peak_force_n", "clipped_fraction", "stable", "passed")
 TRADE = ("tremor_reduction_fundamental_db", "resistance_n_rms", "air_mean_slpm")
 
 
@@ -67,6 +67,11 @@ class Tuning:
     unstable_penalty: float = 100.0
     run_overrides: list[str] = field(default_factory=list)
     source: str = str(DEFAULT_TUNING)
+    checks_penalty: float = 0.0
+
+    def score(self, metrics: list[dict[str, Any]]) -> float:
+        """The objective of one candidate's runs with this file's weights and penalties."""
+        return objective(metrics, self.weights, self.unstable_penalty, self.checks_penalty)
 
 
 def _number(key: str, value: Any) -> float:
@@ -144,9 +149,12 @@ def load_tuning(path: str | Path | None = None) -> Tuning:
     run = data["run"].get("overrides", [])
     if not isinstance(run, list) or not all(isinstance(o, str) and "=" in o for o in run):
         raise TuningError(f"'run.overrides' = {run!r}: expected a list of \"key=value\" strings")
+    checks_penalty = _number("penalty.failed_checks", data["penalty"]["failed_checks"])
+    if checks_penalty < 0:
+        raise TuningError(f"'penalty.failed_checks' = {checks_penalty!r}: expected a number >= 0")
     return Tuning(weights, bounds, _seeds("seeds.tune", data["seeds"]["tune"]),
                   _seeds("seeds.held_out", data["seeds"]["held_out"]), pop, (float(mut[0]), float(mut[1])),
-                  rec, _number("penalty.unstable", data["penalty"]["unstable"]), list(run), source)
+                  rec, _number("penalty.unstable", data["penalty"]["unstable"]), list(run), source, checks_penalty)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -176,7 +184,7 @@ def evaluate_members(members: list[tuple[str, list[str]]], nthread: int = 0) -> 
     results = run_batch(scenarios, nthread=nthread, baselines=_BASELINES)
     out = []
     for _, m in results:
-        out.append({k: (None if m.get(k) is None else float(m[k])) for k in WEIGHTABLE + ("stable",)
+        out.append({k: (None if m.get(k) is None else float(m[k])) for k in WEIGHTABLE + ("stable", "passed")
                     if k in m})
     return out
 
@@ -193,9 +201,11 @@ class InlineExecutor(concurrent.futures.Executor):
         return fut
 
 
-def objective(metrics: list[dict[str, Any]], weights: dict[str, float], penalty: float) -> float:
-    """Mean over the runs of Σ weight × metric (+ `penalty` for a run unstable or with a missing or
-    non-finite weighted metric)."""
+def objective(metrics: list[dict[str, Any]], weights: dict[str, float], penalty: float,
+              checks_penalty: float = 0.0) -> float:
+    """Mean over the runs of Σ weight × metric, + `penalty` for a run unstable or with a missing or
+    non-finite weighted metric, else + `checks_penalty` for a stable run whose scenario `[checks]` did not
+    all hold (`passed` false, as `orthosim run`'s exit status 1)."""
     total = 0.0
     for m in metrics:
         bad = not m.get("stable", True)
@@ -206,7 +216,8 @@ def objective(metrics: list[dict[str, Any]], weights: dict[str, float], penalty:
                 bad = True
                 continue
             value += w * v
-        total += value + (penalty if bad else 0.0)
+        failed = not bad and m.get("passed") is not None and not m["passed"]
+        total += value + (penalty if bad else 0.0) + (checks_penalty if failed else 0.0)
     return total / len(metrics)
 
 
@@ -249,7 +260,7 @@ class Evaluator:
         X = np.atleast_2d(np.asarray(XT, dtype=float).T)  # scipy passes (D, S)
         per = self.runs(X, self.tuning.tune_seeds)
         t = self.tuning
-        values = np.array([objective(p, t.weights, t.unstable_penalty) for p in per])
+        values = np.array([t.score(p) for p in per])
         for x, p, v in zip(X, per, values):
             self.rows.append(self._row(len(self.rows), self.generation, x, p, v))
         self.generation += 1
@@ -492,7 +503,7 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
         per = ev.runs(np.stack([x_best, x_default]) if default_in or np.all(np.isfinite(x_default))
                       else x_best[None], held)
         for label, p in zip(("tuned", "default"), per):
-            entry = {"objective": objective(p, tuning.weights, tuning.unstable_penalty)}
+            entry = {"objective": tuning.score(p)}
             for j, name in enumerate(scenarios):
                 chunk = p[j * len(held):(j + 1) * len(held)]
                 entry[Path(name).stem] = {k: _mean([m.get(k) for m in chunk]) for k in REPORTED}
@@ -544,6 +555,7 @@ def report(summary: dict[str, Any]) -> str:
         for k in ("tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db", "resistance_n_rms",
                   "air_mean_slpm", "voluntary_error_deg"):
             lines.append(f"| {stem} | {k} | {d[stem][k]:.3f} | {t[stem][k]:.3f} |")
+        lines.append(f"| {stem} | runs passing its [checks] | {d[stem]['passed']:.0%} | {t[stem]['passed']:.0%} |")
     return "\n".join(lines)
 
 

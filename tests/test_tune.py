@@ -52,6 +52,11 @@ def test_objective_is_made_of_orthosim_run_metrics():
     expected = sum(wk * ref[k] for k, wk in w.items())
     assert tune_mod.objective([got], w, 100.0) == pytest.approx(expected, rel=1e-9)
     assert tune_mod.objective([dict(got, stable=False)], w, 100.0) == pytest.approx(expected + 100.0)
+    # the scenario's [checks] as orthosim run decides them: a failed check costs checks_penalty
+    assert got["passed"] == float(ref["passed"])
+    failed, held = dict(got, passed=0.0), dict(got, passed=1.0)
+    assert tune_mod.objective([failed, held], w, 100.0, 5.0) == pytest.approx(expected + 2.5)
+    assert tune_mod.objective([dict(failed, stable=False)], w, 100.0, 5.0) == pytest.approx(expected + 100.0)
 
 
 def test_tune_writes_outputs_and_best_toml_round_trips(tmp_path, capsys):
@@ -78,6 +83,7 @@ def test_tune_writes_outputs_and_best_toml_round_trips(tmp_path, capsys):
     ('[weights]\nresistance_n = 1.0', "weights.resistance_n"),
     ('[penalty]\nunstable = "x"', "penalty.unstable"),
     ('[optimizer]\npopsize = 3', None),
+    ('[penalty]\nfailed_checks = -1.0', "penalty.failed_checks"),
 ])
 def test_bad_tuning_file_exits_2_naming_the_key(tmp_path, capsys, extra, key):
     path = tmp_path / "bad.toml"
