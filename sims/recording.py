@@ -490,6 +490,7 @@ class Series:
     color: tuple[int, int, int] | None  # None: the viewer's choice
     width: float = 1.5
     visible: bool = True
+    hidden_with: str | None = None  # logged hidden (visible_series false) when the traces have this column
 
 
 @dataclass(frozen=True)
@@ -531,7 +532,10 @@ PANELS: tuple[Panel, ...] = (
     Panel("joint", "Joint: angle vs voluntary target ({joint_unit})", (
         ("angle", Series("joint_angle_rad", "joint angle", _BLACK, 2.0)),
         ("target", Series("voluntary_target_rad", "voluntary target", _GREEN, 1.5)),
-        ("load_command", Series("load_command_m", "load servo target", _GREY, 1.0)),
+        # the bench's load servo (m); a run with a wearer (it has a measured wrist angle) has none: its
+        # column holds zeros
+        ("load_command", Series("load_command_m", "load servo target", _GREY, 1.0,
+                                hidden_with="wrist_angle_measured_rad")),
     )),
     Panel("piston", "Piston position (m from mid-stroke)", (
         ("position", Series("piston_position_m", "x_p actual", _BLACK, 2.0)),
@@ -636,7 +640,7 @@ def log_signals(rec, traces: Mapping[str, np.ndarray], *, times=None) -> list[st
         style = dict(names=[s.name for s in series])
         if panel is not None:
             style.update(colors=[s.color for s in series], widths=[s.width for s in series],
-                         visible_series=[s.visible for s in series],
+                         visible_series=[s.visible and s.hidden_with not in cols for s in series],
                          interpolation_mode="StepAfter" if panel.step else None)
             present.append(panel.key)
         rec.log(path, rr.SeriesLines(**style), static=True)

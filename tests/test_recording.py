@@ -425,12 +425,13 @@ def test_signals_equal_traces_csv_columns(tmp_path):
     assert {"/signals/force", "/signals/pressure", "/signals/other/joint_velocity_rad_s"} <= signals
     assert rb.static("/signals/force", "SeriesLines:names") == ["F actual", "F desired"]
     assert rb.static("/signals/pressure", "SeriesLines:visible_series") == [True] * 4 + [False] * 2
+    assert rb.static("/signals/joint", "SeriesLines:visible_series") == [True] * 3  # angle, target, load servo
     # the bench is a slide: the joint panel says m
     bp = blueprint_view_names(path)
     assert "Joint: angle vs voluntary target (m)" in bp
 
 
-def test_wearer_runs_fill_the_tremor_panels():
+def test_wearer_runs_fill_the_tremor_panels(tmp_path):
     """The panels name the columns a wearer run really has (the estimator's outputs among them)."""
     from orthosim.sims.api import run_scenario
 
@@ -442,6 +443,13 @@ def test_wearer_runs_fill_the_tremor_panels():
     assert layout["signals/tremor_estimate"] == ["tremor_frequency_estimate_hz", "tremor_frequency_hz",
                                                  "tremor_amplitude_estimate_rad"]
     assert layout["signals/tremor"] == ["tremor_torque_nm"]
+    assert layout["signals/joint"] == ["joint_angle_rad", "voluntary_target_rad", "load_command_m"]
+    # the forearm has no load servo: its (zero) target is logged but hidden
+    from orthosim.sims.loop import build_model
+
+    path = R.write_recording(tmp_path / "recording.rrd", build_model(result.scenario), result.traces, None,
+                             scenario_name="tremor-severe", seed=result.scenario.seed)
+    assert Readback(path).static("/signals/joint", "SeriesLines:visible_series") == [True, True, False]
 
 
 def blueprint_view_names(path: Path) -> set[str]:
