@@ -174,6 +174,7 @@ RECORDING_SCENARIO = "paper-fig4"
 
 
 RECORDING_REPEATS = 8
+RECORDING_TARGET_S = 10.0  # the run length the < 10 % overhead target is stated for
 
 
 def sampler_cost(sampler, model, data, n_ticks: int) -> float:
@@ -413,7 +414,7 @@ class BenchSizes:
     plugin_steps: int = PLUGIN_STEPS
     plugin_repeats: int = PLUGIN_REPEATS
     closed_loop_s: float = 20.0
-    recording_s: float = 10.0
+    recording_s: float = RECORDING_TARGET_S
     batch_s: float = 1.0
     batch_sizes: tuple[int, ...] = BATCH_SIZES
     nthread: int = 0
@@ -475,8 +476,11 @@ def run_bench(sizes: BenchSizes = DEFAULT, progress=None) -> dict:
     r = recording_overhead(sizes.recording_s)
     rows.append(_row("single_rtf_recording", f"single run real-time factor, paper-fig4 {sizes.recording_s:g} s, "
                      "with recording", r["rtf_with"], "x", "same run without recording", r["rtf_without"],
-                     f"recording overhead {r['ratio']:.1%} (target < 10 %; the writer process: import rerun "
-                     f"{r['import_s'] * 1e3:.0f} ms, write {r['write_s'] * 1e3:.0f} ms, alongside the run)"))
+                     f"recording overhead {r['ratio']:.1%} (target < 10 % at the default 10 s"
+                     + ("" if sizes.recording_s >= RECORDING_TARGET_S else
+                        "; a shorter run is dominated by the writer's fixed start-up")
+                     + f"; the writer process: import rerun {r['import_s'] * 1e3:.0f} ms, write "
+                     f"{r['write_s'] * 1e3:.0f} ms, alongside the run)"))
 
     say(f"batched throughput (tremor-severe, {sizes.batch_s:g} s, B = 1, "
         + ", ".join(map(str, sizes.batch_sizes)) + ")")
