@@ -377,9 +377,9 @@ def batch_throughput(duration_s: float = 1.0, sizes=BATCH_SIZES, timestep_s: flo
             if len(set(pool.map(_pid_after, [0.2] * workers))) == workers:
                 break
 
-        def split(b: int) -> None:
-            parts = [tuple(range(b))[w::workers] for w in range(workers)]
-            list(pool.map(simulate_seeds, [duration_s] * workers, [timestep_s] * workers, parts))
+        def split(b: int) -> None:  # B members over min(B, workers) workers
+            parts = [tuple(range(b))[w::workers] for w in range(min(b, workers))]
+            list(pool.map(simulate_seeds, [duration_s] * len(parts), [timestep_s] * len(parts), parts))
 
         def best(b: int, closed_run) -> tuple[int, float, float | None, float]:
             closed, procs, physics = [], [], []

@@ -66,3 +66,11 @@ def test_bench_is_a_subcommand_with_its_options():
     args = cli._build_parser().parse_args(["bench", "--quick", "--json", "out.json"])
     assert args.command == "bench" and args.quick and str(args.json) == "out.json"
     assert cli._build_parser().parse_args(["bench"]).quick is False
+
+
+def test_batch_split_with_more_workers_than_members():
+    """B members over min(B, workers) worker processes: every figure positive and finite."""
+    (b1, *_), (b, closed, workers, physics) = perf.batch_throughput(0.05, sizes=(2,), nthread=1, repeats=1,
+                                                                    workers=3)
+    assert (b1, b) == (1, 2)
+    assert all(math.isfinite(v) and v > 0 for v in (closed, workers, physics))
