@@ -12,7 +12,8 @@ docs/tuning.md has why), or this process with one batch on every CPU (`--executo
 distributed (`--executor dask`).
 
 Objective (minimised) = mean over scenarios and tuning seeds of Σ weight × metric, the metrics being
-those of `orthosim run` (`api.run_metrics` via `batch.run_batch`), plus a penalty for unstable runs.
+those of `orthosim run` (`api.run_metrics` via `batch.run_batch`), plus a penalty for unstable runs (and,
+if the tuning file sets one, for runs whose scenario `[checks]` fail).
 
 Outputs in DIR: tuning.csv (every candidate, every metric), best.toml (a complete scenario file: the
 first scenario with the best parameters; best-<scenario>.toml for each), tradeoff.rrd (Rerun: tremor
@@ -259,8 +260,7 @@ class Evaluator:
     def __call__(self, XT: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(np.asarray(XT, dtype=float).T)  # scipy passes (D, S)
         per = self.runs(X, self.tuning.tune_seeds)
-        t = self.tuning
-        values = np.array([t.score(p) for p in per])
+        values = np.array([self.tuning.score(p) for p in per])
         for x, p, v in zip(X, per, values):
             self.rows.append(self._row(len(self.rows), self.generation, x, p, v))
         self.generation += 1
