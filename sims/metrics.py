@@ -24,12 +24,12 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
 from orthosim.sims.reference import N_PER_MM, force_steps
-from orthosim.sims.traces import Traces, atomic_write
+from orthosim.sims.traces import Traces, atomic_write_text
 
 STANDARD_AIR_DENSITY_KG_M3 = 101325.0 / (287.0 * 293.15)  # 20 °C, 1 atm
 MINUS_3DB = 10 ** (-3 / 20)
@@ -203,9 +203,4 @@ def _clean(x: Any) -> Any:
 
 def write_json(metrics: dict[str, Any], path) -> None:
     """Write metrics.json atomically."""
-    text = json.dumps(_clean(metrics), indent=2, allow_nan=False) + "\n"
-
-    def write(f: IO[str]) -> None:
-        f.write(text)
-
-    atomic_write(path, write)
+    atomic_write_text(path, json.dumps(_clean(metrics), indent=2, allow_nan=False) + "\n")

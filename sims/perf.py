@@ -525,13 +525,10 @@ def format_table(report: dict) -> str:
 
 
 def write_json(report: dict, path: Path) -> Path:
-    path = Path(path)
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    os.replace(tmp, path)
-    return path
+    """The bench report as JSON, whole or not at all."""
+    from orthosim.sims.traces import atomic_write_text
+
+    return atomic_write_text(path, json.dumps(report, indent=2) + "\n")
 
 
 def add_bench_subcommand(subparsers) -> argparse.ArgumentParser:

@@ -148,3 +148,8 @@ def atomic_write(path: str | Path, write: Callable[[IO[str]], None]) -> Path:
             pass
         raise
     return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """`atomic_write` of a whole text."""
+    return atomic_write(path, lambda f: f.write(text))

@@ -322,13 +322,6 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     atomic_write(path, write)
 
 
-def write_text(path: Path, text: str) -> None:
-    """A text output, whole or not at all."""
-    from orthosim.sims.traces import atomic_write
-
-    atomic_write(path, lambda f: f.write(text))
-
-
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -466,6 +459,7 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
 
     from orthosim.sims.batch import check_batchable
     from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.traces import atomic_write_text
 
     validate_bounds(scenarios, tuning)
     check_batchable([load_scenario(n, tuning.run_overrides) for n in scenarios])
@@ -517,9 +511,9 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
         text = scenario_file(name, tuned_overrides,
                              f"orthosim tune: best of {len(ev.rows)} candidates on {', '.join(scenarios)} "
                              f"(objective {best['objective']:.4g}, candidate #{best['candidate']})")
-        write_text(out / f"best-{Path(name).stem}.toml", text)
+        atomic_write_text(out / f"best-{Path(name).stem}.toml", text)
         if i == 0:
-            write_text(out / "best.toml", text)
+            atomic_write_text(out / "best.toml", text)
     default_index = 0 if default_in else best["candidate"]
     write_tradeoff(out / "tradeoff.rrd", ev.rows, best["candidate"], default_index)
     summary = {
@@ -530,7 +524,7 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
         "default_candidate": ev.rows[0] if default_in else None, "held_out": held_rows,
         "search_wall_s": search_s, "held_out_wall_s": held_s,
     }
-    write_text(out / "tuning.json", json.dumps(summary, indent=2, default=float))
+    atomic_write_text(out / "tuning.json", json.dumps(summary, indent=2, default=float))
     return summary
 
 
