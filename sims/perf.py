@@ -350,7 +350,9 @@ def _pid_after(wait_s: float) -> int:
 
 
 def _warm_worker(duration_s: float, timestep_s: float | None) -> None:
-    simulate_seeds(min(duration_s, 0.1), timestep_s, (0, 1))  # kernels loaded, model compiled
+    """Kernels loaded, and the measured runs' scenario and model built (the in-process runs get theirs)."""
+    _cached_setup(duration_s, timestep_s)
+    simulate_seeds(min(duration_s, 0.1), timestep_s, (0, 1))
 
 
 def batch_throughput(duration_s: float = 1.0, sizes=BATCH_SIZES, timestep_s: float | None = None,
