@@ -26,10 +26,12 @@ Per tick, over a batch of B members (one compiled kernel each half):
    the high-passed tremor torque; the random walks w let amplitude and phase drift.
 3. **Cancellation** (`command`): the orthosis force whose torque cancels each harmonic when it arrives,
 
-       Fd = −g Σ_r Re{ (p_r + j q_r) / (H(r ω̂) · r · C(r ω̂) · α_r) }
+       Fd = −g Σ_r Re{ (p_r + j q_r) / (H(ω_r) · r · C(ω_r) · α_r) },   ω_r = r ω̂ + Im(ẋ_r/x_r)
 
    with H the high-pass's exact discrete response (the tremor itself is not high-passed), C that of the
-   command's own filters, and α_r the rest of the actuator's response at r f̂ — pressure loop, valve and
+   command's own filters, both at the harmonic's instantaneous frequency ω_r (its phasor's rotation in
+   the frame, x_r = p_r + j q_r, ẋ_r its rate state), and α_r the rest of the actuator's response at
+   r f̂ — pressure loop, valve and
    any delay — learnt online by normalised LMS from the measured force against the commanded phasors
    (initial 1, |α_r| kept in 0.7–1.5). Nothing is cancelled before a member's first identification
    window has closed.
@@ -54,6 +56,7 @@ from orthosim.control.suppression import CancelGains, _butterworth2
 from orthosim.control.wrist_identification import IdentificationOptions, ProbeIdentifier
 
 _MAX_HARMONICS = 3
+_MAX_OFFSET = 0.1  # bound of the instantaneous frequency's offset, relative to r f̂
 _H0 = 3  # state index of the first harmonic: [θh, θ̇h, b, x_1, y_1, …]
 
 
@@ -185,7 +188,7 @@ def _biquad(cf, z, i, b, x, first):
 #: Indices of the constants array of the kernels (`TorqueCanceller._consts`).
 _CONSTANTS = ("area_a_m2", "area_b_m2", "atm_pa", "position_var_m2", "dt_s", "gain", "learning_rate",
               "min_w", "max_w", "initial_w", "max_force_n", "bias_var", "harmonic_var", "velocity_var", "harmonic_floor",
-              "rate_var")
+              "rate_var", "max_offset")
 
 
 @_k.jit
@@ -244,14 +247,23 @@ def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, pro
         zx = np.zeros(_MAX_HARMONICS)
         zy = np.zeros(_MAX_HARMONICS)
         for r in range(m):
-            h = _biquad_response(hpc, (r + 1) * w * dt)
-            d = complex(s[b, _H0 + 4 * r], s[b, _H0 + 1 + 4 * r]) / h
+            i = _H0 + 4 * r
+            x = complex(s[b, i], s[b, i + 1])
+            # the harmonic's instantaneous frequency: r·ω̂ plus the phasor's rotation in its frame, Im(ẋ/x)
+            ax = x.real * x.real + x.imag * x.imag
+            dw = 0.0
+            if ax > 0.0:
+                dw = (s[b, i + 3] * x.real - s[b, i + 2] * x.imag) / ax
+                dw = np.minimum(np.maximum(dw, -c[16] * (r + 1) * w), c[16] * (r + 1) * w)
+            wr = ((r + 1) * w + dw) * dt
+            h = _biquad_response(hpc, wr)
+            d = x / h
             d_total += d.real
             if r == 0:
                 amplitude[b] = abs(d)
             filt = complex(1.0, 0.0)
             for q in range(cmd_sos.shape[0]):
-                filt *= _biquad_response(cmd_sos[q], (r + 1) * w * dt)
+                filt *= _biquad_response(cmd_sos[q], wr)
             u = -gain * d / (arm[b] * filt * complex(a_hat[b, r, 0], a_hat[b, r, 1]))
             cmd += u.real
             z = h * filt * u  # the commanded phasor as the high-passed measured force sees it, less Â_r
@@ -346,7 +358,8 @@ class TorqueCanceller:
                   "max_w": 2 * math.pi * o.max_frequency_hz, "initial_w": 2 * math.pi * o.initial_frequency_hz,
                   "max_force_n": o.max_force_n, "bias_var": o.bias_noise_nm ** 2,
                   "harmonic_var": o.harmonic_noise_per_sqrt_s ** 2, "harmonic_floor": o.harmonic_noise_floor_nm,
-                  "rate_var": o.harmonic_rate_noise ** 2, "velocity_var": o.velocity_noise_rad_s ** 2}
+                  "rate_var": o.harmonic_rate_noise ** 2, "velocity_var": o.velocity_noise_rad_s ** 2,
+                  "max_offset": _MAX_OFFSET}
         self._consts = np.array([consts[k] for k in _CONSTANTS])
         self._hp = np.array(_butterworth2(o.highpass_hz, self.dt_s, True))
         # the command's 2nd-order low-pass and high-pass, each where its corner is set

@@ -216,3 +216,20 @@ def test_cancellation_closed_on_the_synthetic_wrist_and_the_command_high_pass(pa
     for corner, (torque_7hz, _) in out.items():
         assert torque_7hz == pytest.approx(0.2, rel=0.05), corner  # the orthosis's torque at 7 Hz ≈ the tremor's
     assert out[2.0][1] < 0.3 * out[0.0][1]  # the slow component of the command, with and without the high-pass
+
+
+def test_the_cancellation_is_compensated_at_the_tremors_instantaneous_frequency(params):
+    """f̂ held at 7 Hz while the tremor's frequency sweeps ±0.6 Hz around it (0.25 Hz): the command's
+    filters are compensated at each phasor's own rotation, so the filters' phase slope (here with a 2 Hz
+    command high-pass, ≈ 4°/Hz) leaves no residual of the offset (measured −37 / −36 dB; at r f̂
+    instead: −31 / −27 dB)."""
+    t = np.arange(int(6.0 / DT)) * DT
+    phase = 2 * np.pi * (7.0 * t - 0.6 / (2 * np.pi * 0.25) * np.cos(2 * np.pi * 0.25 * t))
+    tremor = 0.2 * np.sin(phase)
+    sos = sps.butter(4, (3.0, 12.0), btype="band", fs=1.0 / DT, output="sos")
+    w = t > 2.0
+    for corner in (0.0, 2.0):
+        can = _observer(params, options=TorqueOptions(identify=False, command_highpass_hz=corner))
+        _, force = _wrist_run(params, can, tremor)
+        left, before = (sps.sosfiltfilt(sos, x)[w] for x in (tremor + ARM_M * force, tremor))
+        assert 20 * math.log10(np.std(left) / np.std(before)) < -33.0, corner
