@@ -96,7 +96,7 @@ class TorqueOptions:
     identify_attempts: int = IdentificationOptions.attempts
     identify_max_residual: float = IdentificationOptions.max_residual
     identify_prior_factor: float = IdentificationOptions.prior_factor
-    identify_clearance_bins: float = IdentificationOptions.clearance_bins
+    identify_max_leak: float = IdentificationOptions.max_leak
     identify_settle_hz: float = IdentificationOptions.settle_hz
     identify_settle_max_s: float = IdentificationOptions.settle_max_s
 
@@ -128,7 +128,7 @@ class TorqueOptions:
         return IdentificationOptions(self.identify_start_s, self.identify_duration_s, self.identify_probe_force_n,
                                      self.identify_probes, self.identify_min_probe_hz, self.identify_attempts,
                                      self.identify_max_residual, self.identify_prior_factor,
-                                     self.identify_clearance_bins, self.identify_settle_hz,
+                                     self.identify_max_leak, self.identify_settle_hz,
                                      self.identify_settle_max_s)
 
     def suppressor_gains(self) -> tuple[CancelGains, float]:
@@ -419,6 +419,7 @@ class TorqueCanceller:
         self._cancel_always = np.ones(b, dtype=np.bool_)  # without identification
         self.tremor_nm = np.zeros(b)
         self.amplitude_nm = np.zeros(b)
+        self._frequency_hz = np.zeros(b)
 
     def observe(self, time_s: float, pressure_pa, wrist_rad, arm_m) -> np.ndarray:
         pressure, theta, arm = _k.as_batches((pressure_pa, wrist_rad, arm_m), self._shapes,
@@ -430,14 +431,26 @@ class TorqueCanceller:
         self._arm, self._time_s = arm, time_s
         ident = self.identifier
         if ident is not None:
-            new = ident.observe(time_s, self._theta_h, self._tau_h)  # high-passed: less of a voluntary movement
+            # high-passed: less of a voluntary movement
+            new = ident.observe(time_s, self._theta_h, self._tau_h, self._harmonic_motion_rad)
             if new is not None and new.any():  # the members whose fit was accepted now
                 w = np.where(new[:, None], ident.result, self.wrist)
                 self.set_wrist(w[:, 0], w[:, 1], w[:, 2])
         return signal
 
+    def _harmonic_motion_rad(self) -> np.ndarray:
+        """(B, M) the high-passed wrist motion's amplitude at each harmonic the observer models, |x_r|/|Ẑ(r f̂)|
+        with the f̂ of the last command and each member's Ẑ (the Kalman filter follows the measured
+        motion, so this holds whatever Ẑ's error)."""
+        f = np.where(self._frequency_hz > 0, self._frequency_hz, self.options.initial_frequency_hz)
+        z = WristModel(self.wrist[:, 0], self.wrist[:, 1], self.wrist[:, 2])
+        i = _H0 + 4 * np.arange(self.options.harmonics)
+        x = np.abs(self._s[:, i] + 1j * self._s[:, i + 1])
+        return x / np.abs(np.stack([z.impedance(f * (r + 1)) for r in range(self.options.harmonics)], axis=1))
+
     def command(self, frequency_hz) -> np.ndarray:
         f = _k.as_batch(frequency_hz, (self.batch_size,), "frequency_hz")
+        self._frequency_hz = f
         ident = self.identifier
         probe = self._zero if ident is None else ident.probe_force(self._time_s, f)
         probe = _k.as_batch(probe, (self.batch_size,), "probe")

@@ -15,9 +15,10 @@ fundamental f̂: the middles of the gaps between its harmonics, f_p = (j + ½)·
 below `min_probe_hz` skipped (a voluntary movement's own harmonics sit there). Each is ½ f̂ from the
 nearest harmonic (3.6 bins of the 1.2 s window at f̂ = 6 Hz, where Hann sidelobes are more than 40 dB
 down), and they straddle the wrist's resonance: the lowest sets k, the highest I. At the window's end
-a probe that the tremor's harmonics (at the f̂ of then) came within `clearance_bins` of is not fitted,
-the fit leaves out the one probe that fits worst when more than three remain, and a member whose fit is
-not accepted probes again (`ProbeIdentifier`).
+a probe is not fitted when the tremor's harmonics (at the f̂ of then and the amplitudes the observer
+sees) leak more than `max_leak` of the probe's own motion into its lock-in (`clear_of_tremor`), the fit
+leaves out the one probe that fits worst when more than three remain, and a member whose fit is not
+accepted probes again (`ProbeIdentifier`).
 
 Everything is over a batch of B members (numpy; a few complex multiply-adds a tick). SI units.
 """
@@ -44,13 +45,13 @@ class IdentificationOptions:
     attempts: int = 3  # windows at most, back to back, until a member's fit is accepted
     max_residual: float = 0.25  # accepted fits match their probes' impedances this well (RMS relative)
     prior_factor: float = 4.0  # … and are within this factor of the prior
-    clearance_bins: float = 2.5  # probes closer than this (in 1/duration_s) to the tremor are not fitted
+    max_leak: float = 0.1  # a probe is fitted when the tremor leaks less than this fraction of its motion into it
     settle_hz: float = 0.2  # the first window waits until f̂ moved less than this over 0.1 s …
     settle_max_s: float = 0.4  # … or this long after start_s
 
     def __post_init__(self) -> None:
         check_option_fields("orthosis.torque identify", self,
-                            positive=("duration_s", "min_probe_hz", "max_residual", "prior_factor", "clearance_bins",
+                            positive=("duration_s", "min_probe_hz", "max_residual", "prior_factor", "max_leak",
                                       "settle_hz"),
                             nonnegative=("start_s", "probe_force_n", "settle_max_s"),
                             integers=(("probes", 2, 8), ("attempts", 1, 10)))
@@ -106,12 +107,25 @@ def robust_fit(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray | None =
     return best[:, 0], best[:, 1], best[:, 2], best[:, 3]
 
 
-def clear_of_tremor(frequency_hz: np.ndarray, tremor_hz, clearance_hz: float, harmonics: int = 3) -> np.ndarray:
-    """(B, P) bool: probes at least `clearance_hz` from every harmonic r = 1 … `harmonics` of the tremor
-    fundamental `tremor_hz` (B,) (NaN: none is clear)."""
+def hann_leakage(offset_bins):
+    """Upper bound of the Hann window's response to a tone `offset_bins` window bins away, relative to
+    its response at the tone's own bin: the sidelobe envelope 1/(π Δ (Δ² − 1)) from 1.5 bins on (a
+    drifting tone fills the nulls between sidelobes), 1 closer in."""
+    d = np.asarray(offset_bins, dtype=float)
+    with np.errstate(divide="ignore"):
+        return np.where(d >= 1.5, 1.0 / (np.pi * d * (d * d - 1.0)), 1.0)
+
+
+def clear_of_tremor(frequency_hz, probe_rad, tremor_hz, tremor_rad, duration_s, max_leak: float) -> np.ndarray:
+    """(B, P) bool: the probes at `frequency_hz` (B, P), whose lock-in measured the motion amplitudes
+    `probe_rad` (B, P), into which the tremor's harmonics r = 1 … M, at r·`tremor_hz` (B,) with motion
+    amplitudes `tremor_rad` (B, M), leak at most `max_leak` of that motion over a Hann window of
+    `duration_s` (the leakage summed over the harmonics, each at `hann_leakage` of its offset)."""
     f = np.asarray(frequency_hz, dtype=float)[:, :, None]
-    harmonic = np.asarray(tremor_hz, dtype=float)[:, None, None] * np.arange(1, harmonics + 1)[None, None, :]
-    return np.all(np.abs(f - harmonic) >= clearance_hz, axis=2)
+    amp = np.asarray(tremor_rad, dtype=float)
+    harmonic = np.asarray(tremor_hz, dtype=float)[:, None, None] * np.arange(1, amp.shape[1] + 1)[None, None, :]
+    leak = np.sum(amp[:, None, :] * hann_leakage(np.abs(f - harmonic) * duration_s), axis=2)
+    return leak <= max_leak * np.asarray(probe_rad, dtype=float)  # (NaN: not clear)
 
 
 _SETTLE_LAG_S = 0.1  # the first window's f̂-settling check compares f̂ with its value this long ago
@@ -125,7 +139,8 @@ class ProbeIdentifier:
     accepted probes again in the next window, at frequencies chosen from the f̂ of then.
 
     Per tick: `probe_force(t_s, tremor_hz)` (B,) to add to the command, then `observe(t_s, theta_rad,
-    tau_nm)`. `settled` (B,) turns True for a member once it is accepted or out of attempts;
+    tau_nm, tremor_rad)`, `tremor_rad` a callable giving the motion amplitudes (B, M) of the tremor's
+    harmonics, called when a window closes. `settled` (B,) turns True for a member once it is accepted or out of attempts;
     `accepted` (B,) says which, `attempts` (B,) in how many windows each probed, `result` (B, 3) holds
     their (I, c, k) (the prior elsewhere),
     `frequency_hz`, `impedance` and `used` (B, P) the probes, impedances and which of them were clear of
@@ -207,7 +222,7 @@ class ProbeIdentifier:
         phase = 2 * np.pi * self.frequency_hz * (t_s - self._t0)[:, None]
         return np.where(self._open, o.probe_force_n * np.sin(phase).sum(axis=1), 0.0)
 
-    def observe(self, t_s: float, theta_rad, tau_nm) -> np.ndarray | None:
+    def observe(self, t_s: float, theta_rad, tau_nm, tremor_rad) -> np.ndarray | None:
         """Accumulate one tick for the members with a window open; when some close, the members
         accepted by them ((B,) bool), else None."""
         if not self._open.any():
@@ -224,7 +239,9 @@ class ProbeIdentifier:
         self._open &= ~closing
         z = np.where(closing[:, None], self._tau / np.where(closing[:, None], self._theta, 1.0), self.impedance)
         self.impedance = z
-        use = clear_of_tremor(self.frequency_hz, self._f_end, self.options.clearance_bins / self.options.duration_s)
+        probe_rad = 4.0 * np.abs(self._theta) / self.n  # the Hann window's sum is n/2
+        use = clear_of_tremor(self.frequency_hz, probe_rad, self._f_end, tremor_rad(), self.options.duration_s,
+                              self.options.max_leak)
         self.used = np.where(closing[:, None], use, self.used)
         i, c, kk, res = robust_fit(self.frequency_hz, z, use & closing[:, None])
         lo, hi = self.prior / self.options.prior_factor, self.prior * self.options.prior_factor
@@ -239,4 +256,4 @@ class ProbeIdentifier:
 
 
 __all__ = ["IdentificationOptions", "ProbeIdentifier", "choose_probes", "clear_of_tremor", "fit_impedance",
-           "robust_fit"]
+           "hann_leakage", "robust_fit"]

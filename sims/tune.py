@@ -72,6 +72,8 @@ class Tuning:
     source: str = str(DEFAULT_TUNING)
     checks_penalty: float = 0.0
     protect_checks: bool = True
+    validate_seeds: list[int] = field(default_factory=list)
+    validate_top: int = 4
 
     def score(self, metrics: list[dict[str, Any]]) -> float:
         """The objective of one candidate's runs with this file's weights and penalties."""
@@ -160,10 +162,13 @@ def load_tuning(path: str | Path | None = None) -> Tuning:
     protect = opt["protect_checks"]
     if not isinstance(protect, bool):
         raise TuningError(f"'optimizer.protect_checks' = {protect!r}: expected true or false")
+    top = opt["validate_top"]
+    if isinstance(top, bool) or not isinstance(top, int) or top < 1:
+        raise TuningError(f"'optimizer.validate_top' = {top!r}: expected an integer >= 1")
     return Tuning(weights, bounds, _seeds("seeds.tune", data["seeds"]["tune"]),
                   _seeds("seeds.held_out", data["seeds"]["held_out"]), pop, (float(mut[0]), float(mut[1])),
                   rec, _number("penalty.unstable", data["penalty"]["unstable"]), list(run), source, checks_penalty,
-                  protect)
+                  protect, _seeds("seeds.validate", data["seeds"]["validate"]), top)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -344,8 +349,48 @@ class Evaluator:
     @property
     def best(self) -> dict[str, Any]:
         """The least objective among the candidates that pass the protected checks (all, if none does)."""
+        return self.ranked()[0]
+
+    def ranked(self) -> list[dict[str, Any]]:
+        """The candidates that pass the protected checks (all, if none does), least objective first."""
         ok = [r for r in self.rows if self.feasible(r)] or self.rows
-        return min(ok, key=lambda r: r["objective"])
+        return sorted(ok, key=lambda r: r["objective"])
+
+    def validate(self, x_default: np.ndarray, default_row: dict[str, Any] | None) -> dict[str, Any]:
+        """Re-run the default and the `validate_top` best candidates on the validation seeds; the
+        candidate kept is the least validation objective among those that, on every scenario, are at least
+        as good as the default in each `[checks]` metric (mean margin over the seeds) and pass every check
+        the default passes there, seed by seed — the default itself if none is. Returns the summary's
+        `validation` entry, with `chosen` the row kept."""
+        seeds = self.tuning.validate_seeds
+        top = [r for r in self.ranked() if default_row is None or r["candidate"] != default_row["candidate"]]
+        top = top[:self.tuning.validate_top]
+        X = np.stack([x_default] + [np.array([r[k] for k in self.keys]) for r in top])
+        per = self.runs(X, seeds)
+        base, entries, chosen, chosen_value = per[0], [], default_row, math.inf
+        for row, runs in zip(top, per[1:]):
+            value = self.tuning.score(runs)
+            worse = _worse_than(runs, base, len(seeds))
+            entries.append({"candidate": row["candidate"], "objective": value, "worse_than_default": worse})
+            if not worse and value < chosen_value:
+                chosen, chosen_value = row, value
+        return {"seeds": seeds, "default_objective": self.tuning.score(base), "candidates": entries,
+                "chosen": chosen}
+
+
+def _worse_than(runs: list[dict], base: list[dict], nseed: int) -> list[str]:
+    """The `[checks]` a candidate's runs do worse in than the default's (`base`), run for run in the same
+    order (scenario × seed): a check the default passes on a run and the candidate fails there, or a
+    lower mean margin over a scenario's seeds."""
+    worse = set()
+    for j in range(0, len(runs), max(1, nseed)):
+        cand, dflt = runs[j:j + nseed], base[j:j + nseed]
+        for key in dflt[0]["margins"]:
+            c = [m["margins"].get(key, -1.0) for m in cand]
+            d = [m["margins"][key] for m in dflt]
+            if any(dv >= 0 > cv for cv, dv in zip(c, d)) or np.mean(c) < np.mean(d):
+                worse.add(key)
+    return sorted(worse)
 
 
 def _mean(vals):
@@ -546,7 +591,20 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
                            mutation=tuning.mutation, recombination=tuning.recombination, seed=seed,
                            polish=False, vectorized=True, updating="deferred", constraints=constraints)
     search_s = time.perf_counter() - t0
-    best = ev.best
+    best, validation = ev.best, None
+    t_val = time.perf_counter()
+    if tuning.validate_seeds and np.all(np.isfinite(x_default)):
+        default_row = ev.rows[0] if default_in else None
+        validation = ev.validate(x_default, default_row)
+        if validation["chosen"] is None:  # the default lies outside the bounds and nothing beat it
+            validation["chosen"] = best
+            log("note: no candidate is at least as good as the default on the validation seeds; the default "
+                "lies outside the bounds, so best.toml holds the search's best")
+        elif validation["chosen"] is default_row:
+            log(f"note: no candidate is at least as good as the default on the validation seeds "
+                f"{tuning.validate_seeds}; best.toml holds the default")
+        best = validation["chosen"]
+    validate_s = time.perf_counter() - t_val
     x_best = np.array([best[k] for k in keys])
 
     # held-out: tuned vs default on seeds not tuned on, all in one call
@@ -581,8 +639,9 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
         "population": pop, "seed": seed, "tuning_file": tuning.source, "weights": tuning.weights,
         "bounds": {k: list(v) for k, v in tuning.bounds.items()}, "tune_seeds": tuning.tune_seeds,
         "held_out_seeds": held, "best": best, "default": dict(zip(keys, map(float, x_default))),
+        "validation": validation,
         "default_candidate": ev.rows[0] if default_in else None, "held_out": held_rows,
-        "search_wall_s": search_s, "held_out_wall_s": held_s,
+        "search_wall_s": search_s, "validation_wall_s": validate_s, "held_out_wall_s": held_s,
     }
     atomic_write_text(out / "tuning.json", json.dumps(summary, indent=2, default=float))
     return summary
@@ -595,6 +654,13 @@ def report(summary: dict[str, Any]) -> str:
     lines.append(f"best candidate #{best['candidate']} (objective {best['objective']:.3f} on the tuning seeds):")
     for k in summary["bounds"]:
         lines.append(f"  {k} = {best[k]:.4g}   (default {summary['default'][k]:.4g})")
+    val = summary.get("validation")
+    if val:
+        lines.append(f"validation seeds {val['seeds']}: default objective {val['default_objective']:.3f}")
+        for c in val["candidates"]:
+            verdict = ("worse than the default in " + ", ".join(c["worse_than_default"])
+                       if c["worse_than_default"] else "at least as good as the default in every check")
+            lines.append(f"  candidate #{c['candidate']}: objective {c['objective']:.3f}, {verdict}")
     held = summary["held_out"]
     if not held:
         return "\n".join(lines)
@@ -726,7 +792,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
         if workers is not None:
             workers.close(ok)
     print(report(summary))
-    print(f"\nsearch {summary['search_wall_s']:.0f} s, held-out {summary['held_out_wall_s']:.0f} s; wrote "
+    print(f"\nsearch {summary['search_wall_s']:.0f} s, validation {summary['validation_wall_s']:.0f} s, "
+          f"held-out {summary['held_out_wall_s']:.0f} s; wrote "
           f"{out}/tuning.csv, best.toml, tradeoff.rrd, tuning.json")
     return 0
 

@@ -14,7 +14,8 @@ import scipy.signal as sps
 
 from orthosim.actuator import PneumaticParams
 from orthosim.control.torque_observer import TorqueCanceller, TorqueOptions, WristModel
-from orthosim.control.wrist_identification import choose_probes, fit_impedance, robust_fit
+from orthosim.control.wrist_identification import (choose_probes, clear_of_tremor, fit_impedance, hann_leakage,
+                                                   robust_fit)
 from orthosim.sims.api import run_scenario
 from orthosim.sims.loop import build_model
 from orthosim.sims.scenario import load_scenario
@@ -178,11 +179,11 @@ def test_a_rejected_fit_probes_again_and_cancellation_waits_for_the_first_window
     observe = ident.observe
     corrupt = {"done": False}
 
-    def first_window_corrupted(t_s, theta, tau):
+    def first_window_corrupted(t_s, theta, tau, tremor_rad):
         if ident.attempts[0] == 1 and ident._k[0] == ident.n - 1 and not corrupt["done"]:  # the last tick
             corrupt["done"] = True
             ident._theta[:, 1:3] *= 3.0  # two probes: more than leaving one out can mend
-        return observe(t_s, theta, tau)
+        return observe(t_s, theta, tau, tremor_rad)
 
     ident.observe = first_window_corrupted
     _, applied = _wrist_run(params, can, tremor)
@@ -233,3 +234,29 @@ def test_the_cancellation_is_compensated_at_the_tremors_instantaneous_frequency(
         _, force = _wrist_run(params, can, tremor)
         left, before = (sps.sosfiltfilt(sos, x)[w] for x in (tremor + ARM_M * force, tremor))
         assert 20 * math.log10(np.std(left) / np.std(before)) < -33.0, corner
+
+
+def test_hann_leakage_bounds_the_windowed_dft_of_an_offset_tone():
+    """The sidelobe envelope is an upper bound of a Hann-windowed single-bin DFT's response to a tone
+    Δ bins away (1.5 … 8 bins) and meets it at the sidelobe peaks (within 10 %)."""
+    n = 2400
+    k = np.arange(n)
+    w = 0.5 - 0.5 * np.cos(2 * np.pi * (k + 0.5) / n)
+    offsets = np.linspace(1.5, 8.0, 131)
+    measured = np.array([abs(np.sum(w * np.cos(2 * np.pi * (10 + d) * k / n) * np.exp(-2j * np.pi * 10 * k / n)))
+                         for d in offsets]) / (n / 4)
+    bound = hann_leakage(offsets)
+    assert np.all(measured <= bound * 1.02)
+    peaks = np.isin(np.round(offsets, 2), [2.5, 3.5, 4.5, 5.5])
+    assert np.all(measured[peaks] >= 0.9 * bound[peaks])
+
+
+def test_a_probe_is_clear_of_the_tremor_by_the_leakage_of_its_harmonics():
+    """6 Hz tremor, 1.2 s window (0.83 Hz bins): a probe 2.1 bins from a fundamental 3× its motion is not
+    clear, one 3.6 bins away is; a weak 2nd harmonic 1.6 bins from a probe leaves it clear."""
+    f = np.array([[7.75, 9.0, 10.7]])
+    probe = np.array([[0.01, 0.01, 0.01]])
+    clear = clear_of_tremor(f, probe, np.array([6.0]), np.array([[0.03, 0.0005]]), 1.2, 0.1)
+    assert clear.tolist() == [[False, True, True]]
+    clear = clear_of_tremor(f, probe, np.array([6.0]), np.array([[0.03, 0.01]]), 1.2, 0.1)
+    assert clear.tolist() == [[False, True, False]]  # a strong 2nd harmonic 1.6 bins from 10.7 Hz

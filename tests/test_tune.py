@@ -24,6 +24,7 @@ def _tuning_file(tmp_path, extra: str = "") -> str:
 overrides = {SHORT!r}
 [seeds]
 tune = []  # each scenario's own seed: best.toml (which runs that seed) reproduces the csv row exactly
+validate = []
 held_out = [101]
 [optimizer]
 population = 5
@@ -106,6 +107,7 @@ def test_the_checks_the_default_passes_bind_the_search(tmp_path, protect):
 tremor_reduction_fundamental_db = 1.0
 [seeds]
 tune = [1, 2]
+validate = []
 held_out = []
 [optimizer]
 population = 6
@@ -122,12 +124,61 @@ protect_checks = {str(protect).lower()}
         assert gain < 25.0 / 30.0
 
 
+class _Overfit(tune_mod.InlineExecutor):
+    """Runs nothing: reduction 30·gain dB on the tuning seeds, but on the validation seeds (≥ 4) it falls
+    by 40 dB per unit of gain above 0.9 — what the tuning seeds reward does not carry over."""
+
+    def submit(self, fn, members, nthread=0):
+        def metrics():
+            out = []
+            for _, overrides in members:
+                get = dict(o.split("=", 1) for o in overrides)
+                gain, seed = float(get["orthosis.torque.gain"]), int(get["seed"])
+                db = 30.0 * gain - (40.0 * max(0.0, gain - 0.9) if seed >= 4 else 0.0)
+                out.append({"tremor_reduction_fundamental_db": db, "resistance_n_rms": 0.1, "air_mean_slpm": 2.0,
+                            "stable": 1.0, "passed": float(db >= 25.0),
+                            "margins": {"tremor_reduction_fundamental_db_min": (db - 25.0) / 25.0}})
+            return out
+        return super().submit(metrics)
+
+
+def _overfit_db(gain):
+    return 30.0 * gain - 40.0 * max(0.0, gain - 0.9)
+
+
+def test_the_validation_seeds_keep_no_candidate_worse_than_the_default(tmp_path):
+    """The search's best on the tuning seeds is worse than the default on the validation seeds in the
+    checked metric; the candidate kept is at least as good as the default there (or the default)."""
+    path = tmp_path / "t.toml"
+    path.write_text("""
+[weights]
+tremor_reduction_fundamental_db = -1.0
+[seeds]
+tune = [1, 2]
+validate = [4, 5]
+held_out = []
+[optimizer]
+population = 6
+validate_top = 3
+[bounds]
+"orthosis.torque.gain" = [0.5, 1.05]
+""")
+    summary = tune_mod.tune(["tremor-severe"], tune_mod.load_tuning(path), budget=36, out=tmp_path / "o",
+                            executor=_Overfit(), log=lambda *a: None)
+    val = summary["validation"]
+    assert val["candidates"][0]["worse_than_default"] == ["tremor_reduction_fundamental_db_min"]
+    kept = summary["best"]["orthosis.torque.gain"]
+    assert _overfit_db(kept) >= _overfit_db(1.0)  # the default's gain is 1.0
+
+
 @pytest.mark.parametrize("extra, key", [
     ('[weights]\nresistance_n = 1.0', "weights.resistance_n"),
     ('[penalty]\nunstable = "x"', "penalty.unstable"),
     ('[optimizer]\npopsize = 3', None),
     ('[penalty]\nfailed_checks = -1.0', "penalty.failed_checks"),
     ('[optimizer]\nprotect_checks = 1', "optimizer.protect_checks"),
+    ('[optimizer]\nvalidate_top = 0', "optimizer.validate_top"),
+    ('[seeds]\nvalidate = [-1]', "seeds.validate"),
     ('[bounds]\n"orthosis.wearer.x" = [1.0, 2.0]', "bounds.orthosis.wearer.x"),
 ])
 def test_bad_tuning_file_exits_2_naming_the_key(tmp_path, capsys, extra, key):
