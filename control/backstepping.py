@@ -18,6 +18,9 @@ every deviation from the paper; the short form:
 * β̇ (eq. 32) is the exact time derivative of eq. 23, with Ṗ taken from the controller's model
   (the pressure rate it predicts for the estimated spool), not from differentiating the noisy sensor.
 * ẑ is the spool observer's estimate (`SpoolObserver`, eq. 12 exact under ZOH).
+* With `predict_ticks` = D > 0 (a transport delay of D ticks), every step above runs on the state
+  predicted D ticks ahead (control/predictor.py): pressures, piston and reference at t_k + D·dt, where
+  the command will act; ẑ already is the spool then (the observer integrates each command as sent).
 """
 
 from __future__ import annotations
@@ -33,9 +36,11 @@ from orthosim.actuator import kernels as _k
 from orthosim.actuator.model import kernel_constants
 from orthosim.control import desired as _desired
 from orthosim.control import observer as _observer
+from orthosim.control import predictor as _predictor
 from orthosim.control.desired import DesiredPressureMap, desired_one
 from orthosim.control.options import check_option_fields
 from orthosim.control.observer import SpoolObserver, spool_update
+from orthosim.control.predictor import MAX_PREDICT_TICKS, ahead, predicted_pressure
 from orthosim.control.types import ControlOutput, Measurement, Reference
 
 
@@ -61,13 +66,17 @@ class BacksteppingOptions:
     alpha_in: float = 1.0  # controller's α for charging (paper: 1, isothermal)
     alpha_out: float = 1.0  # controller's α for discharging
     alpha_volume: float = 1.0  # controller's α for the piston's compression term
+    #: ticks ahead the command is computed for (the delay predictor, control/predictor.py); None: the
+    #: scenario's `controller.delay_ticks` (0 outside a scenario); 0: no prediction
+    predict_ticks: int | None = None
 
     def __post_init__(self) -> None:
         check_option_fields(
             "controller", self,
             nonnegative=("lambda_1_s", "eta_1_pa_s", "eta_2_m2_s", "cross_weight_m4_pa2", "pressure_margin_pa"),
             positive=("phi_1_pa", "phi_2_m2", "area_slope_floor_m2", "mu_floor_fraction", "integral_limit_pa",
-                      "alpha_in", "alpha_out", "alpha_volume"))
+                      "alpha_in", "alpha_out", "alpha_volume"),
+            integers=(() if self.predict_ticks is None else (("predict_ticks", 0, MAX_PREDICT_TICKS),)))
         if self.mu_floor_fraction >= 1:
             raise ValueError(f"mu_floor_fraction = {self.mu_floor_fraction!r}: expected a value in (0, 1)")
 
@@ -228,29 +237,44 @@ DIAGNOSTICS = ("e1", "s1", "beta", "e2", "z_hat", "mu_floored", "beta_limited")
 
 def _make_step_kernel(digest: str):
     @_k.jit
-    def backstepping_step(mc, dc, g, p, x, xd, xdd, f, fr, fa, k, kr, ka, integral, z, u, pd, clipped, diag):
+    def backstepping_step(mc, dc, g, pm, p, x, xd, xdd, f, fr, fa, k, kr, ka, integral, z, pending, z_now, u,
+                          pd, clipped, diag):
         """One tick for B cylinders × 2 chambers. mc: model constants (`kernels.constants_array`), dc:
-        `DesiredPressureMap.constants`, g: gains (`BacksteppingController._gains`). Updates `integral` and
-        `z` in place; writes u, pd (B, 2), clipped (B,), diag (7, B, 2) rows `DIAGNOSTICS`."""
+        `DesiredPressureMap.constants`, g: gains (`BacksteppingController._gains`), pm: the predictor's
+        model constants (the plant's nominal α's). Updates `integral` and
+        `z` in place; writes u, pd (B, 2), clipped (B,), diag (7, B, 2) rows `DIAGNOSTICS`. With D =
+        pending.shape[1] > 0 the state is predicted D ticks ahead (control/predictor.py): `pending`
+        (B, D, 2) holds the commands sent but not yet applied (oldest first), `z_now` (B, 2) the spool
+        they start from; both are advanced in place."""
         digest  # noqa: B018  part of numba's cache key: sources of every inlined file
         cyl, coeffs, flow, supply, rt, thermo = _k.unpack_constants(mc)
         lam, eta_1, phi_1, eta_2, phi_2, w_cross = g[0], g[1], g[2], g[3], g[4], g[5]
         slope_floor, mu_frac, lim, dt, tau, area_max = g[6], g[7], g[8], g[9], g[10], g[11]
         sonic, decay, alpha_in, alpha_out, alpha_volume = g[12], g[13], g[14], g[15], g[16]
         z_steep, end_floor = g[17], g[18]
+        npred = pending.shape[1]
+        span = npred * dt
         for b in range(p.shape[0]):
-            pad, pbd, rad, rbd, acd, bcd, cl, _ = desired_one(dc, f[b], fr[b], fa[b], k[b], kr[b], ka[b],
-                                                              x[b], xd[b], xdd[b])
+            xb, xdb, fb, frb, kb, krb = x[b], xd[b], f[b], fr[b], k[b], kr[b]
+            if npred > 0:  # piston and reference at t_k + D·dt (constant second derivatives)
+                xb, xdb = ahead(xb, xdb, xdd[b], span)
+                fb, frb = ahead(fb, frb, fa[b], span)
+                kb, krb = ahead(kb, krb, ka[b], span)
+            pad, pbd, rad, rbd, acd, bcd, cl, _ = desired_one(dc, fb, frb, fa[b], kb, krb, ka[b],
+                                                              xb, xdb, xdd[b])
             clipped[b] = cl
-            va, vb = _k.chamber_volumes(cyl, x[b])
-            dva, dvb = _k.chamber_volume_rates(cyl, x[b], xd[b])
-            ddva, ddvb = _k.chamber_volume_rates(cyl, x[b], xdd[b])  # V̈ = ±A·ẍ (same end-stop rule)
+            va, vb = _k.chamber_volumes(cyl, xb)
+            dva, dvb = _k.chamber_volume_rates(cyl, xb, xdb)
+            ddva, ddvb = _k.chamber_volume_rates(cyl, xb, xdd[b])  # V̈ = ±A·ẍ (same end-stop rule)
             for c in range(2):
                 if c == 0:
                     vol, vol_d, vol_dd, p_des, p_des_rate, p_des_accel = va, dva, ddva, pad, rad, acd
                 else:
                     vol, vol_d, vol_dd, p_des, p_des_rate, p_des_accel = vb, dvb, ddvb, pbd, rbd, bcd
                 pc = p[b, c]
+                if npred > 0:  # eq. 1, 12–15 over the pending commands
+                    pc = predicted_pressure(pm, c, pc, z_now[b, c], pending[b, :, c], decay, tau, dt,
+                                            x[b], xd[b], xdd[b])
                 pd[b, c] = p_des
                 # step 1: e1, s1 (eq. 21), requested rate and virtual area (eq. 23)
                 e1 = pc - p_des  # eq. 21
@@ -283,6 +307,11 @@ def _make_step_kernel(digest: str):
                 uc = np.minimum(np.maximum(uc, -1.0), 1.0)
                 u[b, c] = uc
                 z[b, c] = spool_update(zc, uc, decay)  # observer, eq. 12
+                if npred > 0:  # the oldest pending command reaches the valve now; uc joins the queue
+                    z_now[b, c] = spool_update(z_now[b, c], pending[b, 0, c], decay)  # eq. 12
+                    for j in range(npred - 1):
+                        pending[b, j, c] = pending[b, j + 1, c]
+                    pending[b, npred - 1, c] = uc
                 diag[0, b, c] = e1
                 diag[1, b, c] = s1
                 diag[2, b, c] = beta
@@ -294,7 +323,7 @@ def _make_step_kernel(digest: str):
     return backstepping_step
 
 
-_step_kernel = _make_step_kernel(_k.sources_digest(_k, _desired, _observer, sys.modules[__name__]))
+_step_kernel = _make_step_kernel(_k.sources_digest(_k, _desired, _observer, _predictor, sys.modules[__name__]))
 
 
 class SlidingPressureController:
@@ -327,12 +356,16 @@ class BacksteppingController(SlidingPressureController):
     `diagnostics` holds the last tick's internal signals (B, 2) for traces: e1, s1, beta, e2, z_hat,
     mu_floored, beta_limited. A tick is one compiled kernel (`backstepping_step`) over batch × chamber;
     `step` returns fresh output arrays every tick, the integrator and the observer's ẑ are updated in place.
+    `predict_ticks` (option) = D > 0: the commands are computed for the state D ticks ahead, assuming the
+    loop applies each one D ticks after its sample and holds the valves centred before the first
+    (`sims.loop.CommandDelay`).
     """
 
     def __init__(self, params: PneumaticParams, dt_s: float, options: BacksteppingOptions | None = None,
                  batch_size: int = 1):
         super().__init__(params, dt_s, options or BacksteppingOptions())
         o = self.options
+        self.predict_ticks = o.predict_ticks or 0
         self.tau = params.valve.valve_tau
         self.area_max = float(valve_area(params, 1.0))
         z_steep, end_floor = slope_floors(params, o.area_slope_floor_m2)
@@ -342,11 +375,15 @@ class BacksteppingController(SlidingPressureController):
                                 self._integral_limit, dt_s, self.tau, self.area_max,
                                 _sonic_flux_per_pa(self.model), self.observer.decay, o.alpha_in, o.alpha_out,
                                 o.alpha_volume, z_steep, end_floor])
+        # the predictor's model: the plant's nominal α's, not the control law's (docs/control.md)
+        self._predictor_constants = _k.constants_array(kernel_constants(params))
         self.reset(batch_size)
 
     def reset(self, batch_size: int) -> None:
         super().reset(batch_size)
         self.observer.reset(batch_size)
+        self._pending = np.zeros((batch_size, self.predict_ticks, 2))  # sent, not yet applied (oldest first)
+        self._z_now = np.zeros((batch_size, 2))  # the spool the pending commands start from
         self._diag = None
 
     @property
@@ -366,7 +403,8 @@ class BacksteppingController(SlidingPressureController):
         clipped = np.empty(b, dtype=bool)
         diag = np.empty((len(DIAGNOSTICS), b, 2))
         z = self.observer.z = as_batch(self.observer.z, (b, 2), "observer.z")
-        _step_kernel(self._model_constants, self.desired.constants, self._gains,
-                     *step_inputs(b, measurement, reference), self.integral, z, u, pd, clipped, diag)
+        _step_kernel(self._model_constants, self.desired.constants, self._gains, self._predictor_constants,
+                     *step_inputs(b, measurement, reference), self.integral, z, self._pending, self._z_now,
+                     u, pd, clipped, diag)
         self._diag = diag
         return ControlOutput(valve_command=u, pressure_desired_pa=pd, clipped=clipped)

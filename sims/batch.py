@@ -345,7 +345,7 @@ def _simulate_members(scenarios: list[Scenario], plants: list[_Plant], nthread: 
                                 profile=[s.profile or StiffnessProfile() for s in scenarios],
                                 cancel=cancel, margin_pa=margin)
         suppressor.canceller = canceller
-        controller = make_controller(s0.controller.type, nominal, dt, b, **s0.controller.options_dict)
+        controller = make_controller(s0.controller.type, nominal, dt, b, **s0.controller.make_options)
         sensors = MemberSeededSensors([sensor_config(s) for s in scenarios], dt, [s.seed for s in scenarios])
     except (TypeError, ValueError) as exc:
         raise ScenarioError("orthosis", message=f"batch set-up: {exc}") from None

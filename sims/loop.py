@@ -639,7 +639,7 @@ def make_controller_and_sensors(scenario: Scenario, params: PneumaticParams, bat
     dt = scenario.control_dt_s
     try:
         controller = make_controller(scenario.controller.type, params, dt, batch_size,
-                                     **scenario.controller.options_dict)
+                                     **scenario.controller.make_options)
         config = SensorConfig(**dict(scenario.sensors))
         if scenario.uncertainty is not None:
             from orthosim.sims.uncertainty import sensor_config

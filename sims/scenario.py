@@ -168,6 +168,17 @@ class ControllerSpec:
     def options_dict(self) -> dict[str, Any]:
         return dict(self.options)
 
+    @property
+    def make_options(self) -> dict[str, Any]:
+        """The options `make_controller` gets: the file's, with a controller's delay predictor
+        (`predict_ticks`, control/predictor.py) set to `delay_ticks` unless the file gives it."""
+        out = dict(self.options)
+        options_cls = _controller_options_cls("controller.type", self.type)
+        fields = () if options_cls is None else {f.name for f in dataclasses.fields(options_cls)}
+        if "predict_ticks" in fields and out.get("predict_ticks") is None:
+            out["predict_ticks"] = self.delay_ticks
+        return out
+
 
 @dataclass(frozen=True)
 class Scenario:

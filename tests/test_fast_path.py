@@ -129,10 +129,10 @@ def test_controller_kernels_are_keyed_on_the_sources_they_inline():
     """numba's cache only watches the defining file; the kernels close over a digest of every file
     they inline so that an edit to any of them recompiles (docs/control.md §Speed)."""
     from orthosim.actuator import kernels
-    from orthosim.control import backstepping, baselines, desired, observer
+    from orthosim.control import backstepping, baselines, desired, observer, predictor
 
     want = {
-        backstepping._step_kernel: kernels.sources_digest(kernels, desired, observer, backstepping),
+        backstepping._step_kernel: kernels.sources_digest(kernels, desired, observer, predictor, backstepping),
         baselines._smc_kernel: kernels.sources_digest(kernels, desired, backstepping, baselines),
         baselines._pi_kernel: kernels.sources_digest(kernels, desired, backstepping, baselines),
     }

@@ -1,0 +1,80 @@
+"""Delay-compensating state predictor of the backstepping controller (a Smith-predictor-like observer).
+
+With D ticks of transport delay the command u_k computed from the sample at t_k acts from t_{k+D} to
+t_{k+D+1}, so the controller should compute it from the state at t_{k+D}, not t_k. The D commands sent
+but not yet applied, u_{k−D} … u_{k−1}, are known to the controller, so the state at t_{k+D} follows
+from the sample at t_k and the controller's own nominal model (docs/control.md, "Delay compensation"):
+
+* spool (eq. 12, exact under ZOH): over tick j the spool moves from z_j towards the held command u_j,
+  z(t) = u_j + (z_j − u_j)·exp(−(t − t_j)/τv); z_k is the spool now (the commands already applied);
+* piston: the sensor's estimator is a constant-acceleration model, so over Δ = D·dt
+  x̂(t_k + τ) = x + ẋ·τ + ½ẍ·τ², ẋ̂ = ẋ + ẍ·τ, ẍ̂ = ẍ; volumes and their rates by eq. 3;
+* chamber pressures: eq. 1 (Ṗ = (RT/V)·α·ṁ − α_v·P·V̇/V, the controller's α) with the valve mass flow
+  of eq. 13–15 at the spool and volumes above, integrated from the measured P_k by classical RK4 over
+  `SUBSTEPS` sub-steps per tick (|∂Ṗ/∂P|·dt ≤ 2 at the valve's full opening next to the supply, so a
+  sub-step of dt/2 is well inside RK4's stability bound of 2.78);
+* the reference: Fd, Kd extended by their rates, Fd(t_k + Δ) = Fd + Ḟd·Δ + ½F̈d·Δ² (likewise Kd).
+
+Every function here works on floats inside the compiled controller kernel (`backstepping_step`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from orthosim.actuator import kernels as _k
+from orthosim.control.observer import spool_update
+
+#: RK4 sub-steps per predicted control tick.
+SUBSTEPS = 2
+#: The longest prediction the option accepts, in control ticks (the loop's longest delay).
+MAX_PREDICT_TICKS = 100
+
+
+@_k.jit
+def ahead(value, rate, accel, span_s):
+    """(value, rate) `span_s` ahead on a constant second derivative: v + v̇·τ + ½v̈·τ², v̇ + v̈·τ."""
+    return value + rate * span_s + 0.5 * accel * span_s * span_s, rate + accel * span_s
+
+
+@_k.jit
+def _chamber_rate(mc, chamber, p, z, x, xd):
+    """Ṗ of one chamber (eq. 1, 3, 13–15) at pressure p, spool z, piston position x and velocity xd."""
+    cyl, coeffs, flow, supply, rt, thermo = _k.unpack_constants(mc)
+    va, vb = _k.chamber_volumes(cyl, x)  # eq. 3
+    dva, dvb = _k.chamber_volume_rates(cyl, x, xd)
+    vol, vol_d = (va, dva) if chamber == 0 else (vb, dvb)
+    mdot, _ = _k.valve_mass_flow(supply, coeffs, flow, p, z)  # eq. 13–15
+    return _k.pressure_rate(rt, thermo, p, vol, vol_d, mdot)  # eq. 1
+
+
+@_k.jit
+def _rate_at(mc, chamber, p, u, z_j, tau_s, x, xd, xdd, t_j, t_in):
+    """Ṗ at time t_in into tick j (which starts t_j after now, spool z_j, held command u)."""
+    z_t = u + (z_j - u) * np.exp(-t_in / tau_s)  # eq. 12, exact under ZOH
+    x_t, xd_t = ahead(x, xd, xdd, t_j + t_in)
+    return _chamber_rate(mc, chamber, p, z_t, x_t, xd_t)
+
+
+@_k.jit
+def predicted_pressure(mc, chamber, p, z_now, pending, decay, tau_s, dt_s, x, xd, xdd):
+    """The chamber's pressure after the pending commands `pending` (1-D, oldest first, as the valve
+    will get them) have acted for one tick each, from pressure `p` and spool `z_now` now, the piston
+    on x + ẋ·t + ½ẍ·t² (RK4 on eq. 1 with eq. 12's exact spool path inside each tick)."""
+    h = dt_s / SUBSTEPS
+    z = z_now
+    for j in range(pending.shape[0]):
+        u = np.minimum(np.maximum(pending[j], -1.0), 1.0)
+        t_j = j * dt_s
+        for s in range(SUBSTEPS):
+            t0 = s * h
+            k1 = _rate_at(mc, chamber, p, u, z, tau_s, x, xd, xdd, t_j, t0)
+            k2 = _rate_at(mc, chamber, p + 0.5 * h * k1, u, z, tau_s, x, xd, xdd, t_j, t0 + 0.5 * h)
+            k3 = _rate_at(mc, chamber, p + 0.5 * h * k2, u, z, tau_s, x, xd, xdd, t_j, t0 + 0.5 * h)
+            k4 = _rate_at(mc, chamber, p + h * k3, u, z, tau_s, x, xd, xdd, t_j, t0 + h)
+            p = p + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)  # RK4
+        z = spool_update(z, u, decay)  # eq. 12 at the tick's end
+    return p
+
+
+__all__ = ["MAX_PREDICT_TICKS", "SUBSTEPS", "ahead", "predicted_pressure"]
