@@ -19,6 +19,9 @@ from orthosim.control.types import Measurement, Reference
 
 P = PneumaticParams()
 DT = 5e-4
+#: (label, kind, options); "bs predict 1": the backstepping with its delay predictor one tick ahead
+CONTROLLERS = (("backstepping", "backstepping", {}), ("bs predict 1", "backstepping", {"predict_ticks": 1}),
+               ("smc", "smc", {}), ("pi", "pi", {}))
 
 FIRST_CALL = """
 import time
@@ -56,11 +59,11 @@ def per_step() -> None:
         meas = Measurement(0.0, rng.uniform(2e5, 4e5, (b, 2)), np.zeros(b), np.zeros(b), np.zeros(b))
         ref = Reference(*(np.full(b, v) for v in (4.0, 200.0, -3000.0, 1100.0, 500.0, -1000.0)))
         n = 3000 if b == 1 else 500
-        for kind in ("backstepping", "smc", "pi"):
-            c = make_controller(kind, P, DT, batch_size=b)
+        for label, kind, opts in CONTROLLERS:
+            c = make_controller(kind, P, DT, batch_size=b, **opts)
             c.step(meas, ref)
             best = min(timeit.repeat(lambda: c.step(meas, ref), number=n, repeat=5)) / n
-            print(f"{kind:13s} B={b:4d}: {best * 1e6:8.1f} µs/step  ({best * 1e6 / b:7.2f} µs per cylinder)")
+            print(f"{label:13s} B={b:4d}: {best * 1e6:8.1f} µs/step  ({best * 1e6 / b:7.2f} µs per cylinder)")
         s = SensorSuite(SensorConfig(), DT, b, seed=0)
         p, x = meas.pressure_pa, meas.position_m
         best = min(timeit.repeat(lambda: s.measure(0.0, p, x), number=n, repeat=5)) / n

@@ -4,15 +4,17 @@
     python benchmarks/world_table.py --write    # also replace the table in docs/robustness.md
     python benchmarks/world_table.py --jobs 1
     python benchmarks/world_table.py --parts tremor-severe [--write]   # each part of the realistic set alone
-    python benchmarks/world_table.py --realistic-set plant.line_length=0.3   # more in the realistic column
+    python benchmarks/world_table.py --realistic-set plant.line_length=0.3   # more in the realistic columns
 
-Each case runs twice, with `world = "ideal"` and `world = "realistic"` (one draw: the scenario seed's):
+Each case runs with `world = "ideal"`, with `world = "realistic"` (one draw: the scenario seed's) and in
+the realistic world without the controller's delay predictor (`controller.predict_ticks = 0`):
 paper-fig4 at 5 Hz (force and stiffness error) and at 20 Hz (force error, amplitude ratio, phase lag),
 force-sweep (the −3 dB bandwidth), tremor-severe and tremor-voluntary (with their orthosis-off baselines
 in the same world: reduction at the fundamental and the 2nd harmonic, resistance, voluntary error, lock-on,
-air). With `--parts SCENARIO`, the scenario instead runs ideal, with each part of the realistic world alone
-(the same draw: each part's slots are drawn whatever the other keys), and realistic. `--realistic-set`
-adds overrides to every realistic run (e.g. the plant-side keys of docs/pneumatic.md). Metric definitions:
+air, the in-loop force tracking). With `--parts SCENARIO`, the scenario instead runs ideal, with each part
+of the realistic world alone (the same draw: each part's slots are drawn whatever the other keys; the delay
+also without the predictor), and realistic (with and without). `--realistic-set` adds overrides to every
+realistic run (e.g. the plant-side keys of docs/pneumatic.md). Metric definitions:
 sims/metrics.py, sims/tremor_metrics.py.
 """
 
@@ -25,11 +27,14 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-WORLDS = ("ideal", "realistic")
+#: (column, overrides): the two worlds, and the realistic one without the controller's delay predictor
+NO_PREDICTOR = "controller.predict_ticks=0"
+COLUMNS = (("ideal", ["world=ideal"]), ("realistic", ["world=realistic"]),
+           ("realistic, no predictor", ["world=realistic", NO_PREDICTOR]))
 TREMOR_METRICS = [("tremor_reduction_fundamental_db", "fundamental dB", 1),
                   ("tremor_reduction_harmonic2_db", "2nd harmonic dB", 1), ("resistance_n_rms", "resistance N RMS", 2),
                   ("voluntary_error_deg", "voluntary error °", 3), ("estimator_lock_on_s", "lock-on s", 2),
-                  ("air_mean_slpm", "air SLPM", 1)]
+                  ("air_mean_slpm", "air SLPM", 1), ("force_tracking_error_pct", "force tracking % of demand", 1)]
 #: (case label, scenario, overrides, [(metric, label, digits)])
 CASES = (
     ("paper-fig4, 5 Hz", "paper-fig4", [], [("force_rms_error_pct", "force error % of 8 N", 2),
@@ -53,12 +58,14 @@ def parts() -> list[tuple[str, list[str]]]:
     def keys(*names):
         return [f"uncertainty.{k}={unc.REALISTIC_RANGES[k]}" for k in names]
 
-    return [("ideal", []), (f"delay {unc.REALISTIC_DELAY_TICKS} tick", [f"controller.delay_ticks={unc.REALISTIC_DELAY_TICKS}"]),
+    delay = [f"controller.delay_ticks={unc.REALISTIC_DELAY_TICKS}"]
+    return [("ideal", []), (f"delay {unc.REALISTIC_DELAY_TICKS} tick", delay),
+            (f"delay {unc.REALISTIC_DELAY_TICKS} tick, no predictor", delay + [NO_PREDICTOR]),
             ("valves", keys("valve_tau", "valve_area", "valve_dead_zone")),
             ("sensor offsets and drift", keys("pressure_offset_pa", "pressure_drift_pa_s")),
             ("valve null leak", [f"plant.{k}={v}" for k, v in unc.REALISTIC_PLANT.items()]),
             ("wearer", [f"uncertainty.{k}={unc.REALISTIC_WEARER}" for k in unc.WEARER_KEYS]),
-            ("realistic", ["world=realistic"])]
+            ("realistic", ["world=realistic"]), ("realistic, no predictor", ["world=realistic", NO_PREDICTOR])]
 
 
 def _run(job):
@@ -73,11 +80,11 @@ def _cell(value, digits):
 
 
 def table(results) -> str:
-    lines = ["| case | metric | ideal | realistic |", "|---|---|---|---|"]
+    lines = ["| case | metric | " + " | ".join(c for c, _ in COLUMNS) + " |", "|---" * (len(COLUMNS) + 2) + "|"]
     for index, (label, _, _, metrics) in enumerate(CASES):
         for key, text, digits in metrics:
-            cells = [_cell(results[index, world].get(key), digits) for world in WORLDS]
-            lines.append(f"| {label} | {text} | {cells[0]} | {cells[1]} |")
+            cells = [_cell(results[index, column].get(key), digits) for column, _ in COLUMNS]
+            lines.append(f"| {label} | {text} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -99,12 +106,14 @@ def main(argv=None) -> int:
                     help="overrides added to every realistic run")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    extra = {"realistic": args.realistic_set}
+    def extra(label):
+        return args.realistic_set if label.startswith("realistic") else []
+
     if args.parts:
-        jobs = [(label, args.parts, overrides + extra.get(label, [])) for label, overrides in parts()]
+        jobs = [(label, args.parts, overrides + extra(label)) for label, overrides in parts()]
     else:
-        jobs = [((i, w), name, [*overrides, f"world={w}", *extra.get(w, [])])
-                for i, (_, name, overrides, _) in enumerate(CASES) for w in WORLDS]
+        jobs = [((i, column), name, [*overrides, *world, *extra(column)])
+                for i, (_, name, overrides, _) in enumerate(CASES) for column, world in COLUMNS]
     with ProcessPoolExecutor(args.jobs) as pool:
         results = dict(pool.map(_run, jobs))
     wall = time.perf_counter() - t0
