@@ -40,7 +40,7 @@ from orthosim.control import predictor as _predictor
 from orthosim.control.desired import DesiredPressureMap, desired_one
 from orthosim.control.options import check_option_fields
 from orthosim.control.observer import SpoolObserver, spool_update
-from orthosim.control.predictor import MAX_PREDICT_TICKS, ahead, predicted_pressure
+from orthosim.control.predictor import MAX_PREDICT_TICKS, ahead, flow_slope_bound, predicted_pressure
 from orthosim.control.types import ControlOutput, Measurement, Reference
 
 
@@ -251,7 +251,7 @@ def _make_step_kernel(digest: str):
         lam, eta_1, phi_1, eta_2, phi_2, w_cross = g[0], g[1], g[2], g[3], g[4], g[5]
         slope_floor, mu_frac, lim, dt, tau, area_max = g[6], g[7], g[8], g[9], g[10], g[11]
         sonic, decay, alpha_in, alpha_out, alpha_volume = g[12], g[13], g[14], g[15], g[16]
-        z_steep, end_floor = g[17], g[18]
+        z_steep, end_floor, flow_slope = g[17], g[18], g[19]
         npred = pending.shape[1]
         span = npred * dt
         for b in range(p.shape[0]):
@@ -274,7 +274,7 @@ def _make_step_kernel(digest: str):
                 pc = p[b, c]
                 if npred > 0:  # eq. 1, 12–15 over the pending commands
                     pc = predicted_pressure(pm, c, pc, z_now[b, c], pending[b, :, c], decay, tau, dt,
-                                            x[b], xd[b], xdd[b])
+                                            x[b], xd[b], xdd[b], flow_slope)
                 pd[b, c] = p_des
                 # step 1: e1, s1 (eq. 21), requested rate and virtual area (eq. 23)
                 e1 = pc - p_des  # eq. 21
@@ -374,7 +374,7 @@ class BacksteppingController(SlidingPressureController):
                                 o.cross_weight_m4_pa2, o.area_slope_floor_m2, o.mu_floor_fraction,
                                 self._integral_limit, dt_s, self.tau, self.area_max,
                                 _sonic_flux_per_pa(self.model), self.observer.decay, o.alpha_in, o.alpha_out,
-                                o.alpha_volume, z_steep, end_floor])
+                                o.alpha_volume, z_steep, end_floor, flow_slope_bound(params)])
         # the predictor's model: the plant's nominal α's, not the control law's (docs/control.md)
         self._predictor_constants = _k.constants_array(kernel_constants(params))
         self.reset(batch_size)

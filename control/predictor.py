@@ -9,24 +9,31 @@ from the sample at t_k and the controller's own nominal model (docs/control.md, 
   z(t) = u_j + (z_j − u_j)·exp(−(t − t_j)/τv); z_k is the spool now (the commands already applied);
 * piston: the sensor's estimator is a constant-acceleration model, so over Δ = D·dt
   x̂(t_k + τ) = x + ẋ·τ + ½ẍ·τ², ẋ̂ = ẋ + ẍ·τ, ẍ̂ = ẍ; volumes and their rates by eq. 3;
-* chamber pressures: eq. 1 (Ṗ = (RT/V)·α·ṁ − α_v·P·V̇/V, the controller's α) with the valve mass flow
-  of eq. 13–15 at the spool and volumes above, integrated from the measured P_k by classical RK4 over
-  `SUBSTEPS` sub-steps per tick (|∂Ṗ/∂P|·dt ≤ 2 at the valve's full opening next to the supply, so a
-  sub-step of dt/2 is well inside RK4's stability bound of 2.78);
+* chamber pressures: eq. 1 (Ṗ = (RT/V)·α·ṁ − α_v·P·V̇/V with the plant's nominal α's) with the valve
+  mass flow of eq. 13–15 at the spool and volumes above, integrated from the measured P_k by classical
+  RK4, `SUBSTEPS` sub-steps per tick or more where the chamber is stiff: |∂Ṗ/∂P| ≤ R·T·α·Av·µ′/V +
+  α_v·|V̇|/V, with µ′ the largest slope of eq. 14 in either pressure (at Pd/Pu → 1, in the regularised
+  band), reaches 9/dt in a dead-volume-only chamber next to the supply with the valve open; the sub-step
+  h keeps |∂Ṗ/∂P|·h ≤ `STABLE_STEP` = 2, inside RK4's real stability interval (2.78);
 * the reference: Fd, Kd extended by their rates, Fd(t_k + Δ) = Fd + Ḟd·Δ + ½F̈d·Δ² (likewise Kd).
 
-Every function here works on floats inside the compiled controller kernel (`backstepping_step`).
+The compiled functions here work on floats inside the controller kernel (`backstepping_step`);
+`flow_slope_bound` is computed once per controller.
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
 from orthosim.actuator import kernels as _k
 from orthosim.control.observer import spool_update
 
-#: RK4 sub-steps per predicted control tick.
+#: RK4 sub-steps per predicted control tick (at least).
 SUBSTEPS = 2
+#: The largest |∂Ṗ/∂P|·h a sub-step may take (RK4 is stable on the real axis down to −2.78).
+STABLE_STEP = 2.0
 #: The longest prediction the option accepts, in control ticks (the loop's longest delay).
 MAX_PREDICT_TICKS = 100
 
@@ -48,6 +55,27 @@ def _chamber_rate(mc, chamber, p, z, x, xd):
     return _k.pressure_rate(rt, thermo, p, vol, vol_d, mdot)  # eq. 1
 
 
+@functools.lru_cache(maxsize=16)
+def flow_slope_bound(params) -> float:
+    """The largest |∂µ/∂Pu| and |∂µ/∂Pd| of eq. 14 over every pressure ratio, kg/(s·m²·Pa) (µ is
+    homogeneous of degree 1, so its partials depend on Pd/Pu only; the largest is ∂µ/∂Pd at Pd/Pu = 1,
+    the regularised band's end)."""
+    flow = _k.constants(params).flow
+    ratios = np.linspace(0.0, 1.0, 2001)
+    return float(max(max(abs(d) for d in _k.flow_function_partials(flow, 1.0, r)) for r in ratios))
+
+
+@_k.jit
+def _substeps(mc, chamber, x0, x1, xd, area_m2, flow_slope, dt_s):
+    """Sub-steps for one predicted tick, the piston from x0 to x1: |∂Ṗ/∂P|·h ≤ STABLE_STEP."""
+    cyl, _, _, _, rt, thermo = _k.unpack_constants(mc)
+    v0, v1 = _k.chamber_volumes(cyl, x0), _k.chamber_volumes(cyl, x1)
+    vol = min(v0[chamber], v1[chamber])
+    piston_area = cyl[3] if chamber == 0 else cyl[4]
+    bound = (rt * max(thermo[0], thermo[1]) * area_m2 * flow_slope + thermo[2] * piston_area * abs(xd)) / vol
+    return max(SUBSTEPS, int(np.ceil(bound * dt_s / STABLE_STEP)))
+
+
 @_k.jit
 def _rate_at(mc, chamber, p, u, z_j, tau_s, x, xd, xdd, t_j, t_in):
     """Ṗ at time t_in into tick j (which starts t_j after now, spool z_j, held command u)."""
@@ -57,16 +85,22 @@ def _rate_at(mc, chamber, p, u, z_j, tau_s, x, xd, xdd, t_j, t_in):
 
 
 @_k.jit
-def predicted_pressure(mc, chamber, p, z_now, pending, decay, tau_s, dt_s, x, xd, xdd):
+def predicted_pressure(mc, chamber, p, z_now, pending, decay, tau_s, dt_s, x, xd, xdd, flow_slope):
     """The chamber's pressure after the pending commands `pending` (1-D, oldest first, as the valve
     will get them) have acted for one tick each, from pressure `p` and spool `z_now` now, the piston
-    on x + ẋ·t + ½ẍ·t² (RK4 on eq. 1 with eq. 12's exact spool path inside each tick)."""
-    h = dt_s / SUBSTEPS
+    on x + ẋ·t + ½ẍ·t² (RK4 on eq. 1 with eq. 12's exact spool path inside each tick). `flow_slope`:
+    `flow_slope_bound` of the model."""
+    coeffs = _k.unpack_constants(mc)[1]
     z = z_now
     for j in range(pending.shape[0]):
         u = np.minimum(np.maximum(pending[j], -1.0), 1.0)
         t_j = j * dt_s
-        for s in range(SUBSTEPS):
+        x0, xd0 = ahead(x, xd, xdd, t_j)
+        x1, _ = ahead(x, xd, xdd, t_j + dt_s)
+        area = _k.unsigned_valve_area(coeffs, max(abs(z), abs(u)))  # the spool moves monotonically to u
+        n = _substeps(mc, chamber, x0, x1, max(abs(xd0), abs(xd0 + xdd * dt_s)), area, flow_slope, dt_s)
+        h = dt_s / n
+        for s in range(n):
             t0 = s * h
             k1 = _rate_at(mc, chamber, p, u, z, tau_s, x, xd, xdd, t_j, t0)
             k2 = _rate_at(mc, chamber, p + 0.5 * h * k1, u, z, tau_s, x, xd, xdd, t_j, t0 + 0.5 * h)
@@ -77,4 +111,4 @@ def predicted_pressure(mc, chamber, p, z_now, pending, decay, tau_s, dt_s, x, xd
     return p
 
 
-__all__ = ["MAX_PREDICT_TICKS", "SUBSTEPS", "ahead", "predicted_pressure"]
+__all__ = ["MAX_PREDICT_TICKS", "STABLE_STEP", "SUBSTEPS", "ahead", "flow_slope_bound", "predicted_pressure"]

@@ -12,7 +12,7 @@ from orthosim.actuator import kernels as _k
 from orthosim.actuator import model
 from orthosim.actuator.model import kernel_constants
 from orthosim.control import make_controller
-from orthosim.control.predictor import predicted_pressure
+from orthosim.control.predictor import flow_slope_bound, predicted_pressure
 from orthosim.sims.api import run_scenario, simulation_traces
 from orthosim.sims.batch import simulate_batch
 from orthosim.sims.loop import simulate
@@ -23,20 +23,26 @@ DT = 5e-4
 SHORT_TREMOR = ["duration_s=2.0", "metrics.lock_on_s=0.2", "metrics.transient_s=0.5"]
 
 
-@pytest.mark.parametrize("chamber, p0, z0, pending, xd", [
-    (0, 2.5e5, 0.05, [0.6, -0.2], 0.05),    # filling then exhausting, piston moving out
-    (1, 5.5e5, -0.3, [1.0, 1.0, 0.3], -0.08),  # towards the supply, the valve fully open
-    (0, 3.0e5, -0.5, [-1.0, -1.0], 0.0),   # exhausting to atmosphere
+HALF = P.cylinder.stroke / 2
+
+
+@pytest.mark.parametrize("chamber, p0, z0, pending, x0, xd", [
+    (0, 2.5e5, 0.05, [0.6, -0.2], 0.004, 0.05),      # filling then exhausting, piston moving out
+    (1, 5.5e5, -0.3, [1.0, 1.0, 0.3], 0.004, -0.08),  # towards the supply, the valve fully open
+    (0, 3.0e5, -0.5, [-1.0, -1.0], 0.004, 0.0),      # exhausting to atmosphere
+    (0, 5.0e5, 0.8, [1.0, 1.0], -HALF, 0.0),         # stiff: the dead volume alone, filling to the supply
+    (1, 1.6e5, -1.0, [-1.0], HALF, 0.0),             # stiff: the dead volume alone, exhausting
 ])
-def test_the_predicted_pressure_is_the_models_ode_integrated_exactly(chamber, p0, z0, pending, xd):
+def test_the_predicted_pressure_is_the_models_ode_integrated_exactly(chamber, p0, z0, pending, x0, xd):
     """The RK4 prediction against scipy's Radau (rtol 1e-10) on eq. 1, 3, 12–15 from the vectorised model
-    (orthosim.actuator.model), the spool on its exact eq. 12 path, the piston on a constant acceleration."""
+    (orthosim.actuator.model), the spool on its exact eq. 12 path, the piston on a constant acceleration
+    (held at the end-stop in the stiff cases, where the sub-steps must multiply for RK4 to stay stable)."""
     from scipy.integrate import solve_ivp
 
-    tau, x0, xdd = P.valve.valve_tau, 0.004, 3.0
+    tau, xdd = P.valve.valve_tau, 3.0 if abs(x0) < HALF else 0.0
     decay = np.exp(-DT / tau)
     got = predicted_pressure(_k.constants_array(kernel_constants(P)), chamber, p0, z0, np.array(pending), decay,
-                             tau, DT, x0, xd, xdd)
+                             tau, DT, x0, xd, xdd, flow_slope_bound(P))
     p, z = p0, z0
     for j, u in enumerate(pending):
         def rhs(t, y, u=u, z=z, t_j=j * DT):
