@@ -33,7 +33,7 @@ Per tick, over a batch of B members (one compiled kernel each half):
    the frame, x_r = p_r + j q_r, ẋ_r its rate state), and α_r the rest of the actuator's response at
    r f̂ — pressure loop, valve and
    any delay — learnt online by normalised LMS from the measured force against the commanded phasors
-   (initial 1, |α_r| kept in 0.7–1.5). Nothing is cancelled before a member's first identification
+   (initial 1, |α_r| kept in 0.7–1.5 and |arg α_r| ≤ 45°). Nothing is cancelled before a member's first identification
    window has closed.
    Learning Â_r closes the error-driven loop: a residual at r f̂ means the force misses the command
    there, and Â_r moves until it does not (docs/tremor.md, "Why the loop is stable").
@@ -56,6 +56,7 @@ from orthosim.control.suppression import CancelGains, _butterworth2
 from orthosim.control.wrist_identification import IdentificationOptions, ProbeIdentifier
 
 _MAX_HARMONICS = 3
+_MAX_PHASE_RAD = math.radians(45.0)  # bound of the learnt actuator phase arg α_r
 _MAX_OFFSET = 0.1  # bound of the instantaneous frequency's offset, relative to r f̂
 _H0 = 3  # state index of the first harmonic: [θh, θ̇h, b, x_1, y_1, …]
 
@@ -279,9 +280,11 @@ def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, pro
             norm_r = zx[r] * zx[r] + zy[r] * zy[r] + 0.25  # each harmonic at its own rate (floor 0.5 N): the
             a_re = a_hat[b, r, 0] + mu * err * zx[r] / norm_r  # regressors are at different frequencies,
             a_im = a_hat[b, r, 1] - mu * err * zy[r] / norm_r  # orthogonal over a period
+            # |α| kept in 0.7 … 1.5 and |arg α| within _MAX_PHASE_RAD
             mag = math.sqrt(a_re * a_re + a_im * a_im)
-            lim = np.minimum(np.maximum(mag, 0.7), 1.5) / np.maximum(mag, 1e-12)  # |Â| kept in 0.7 … 1.5
-            a_hat[b, r, 0], a_hat[b, r, 1] = a_re * lim, a_im * lim
+            lim = np.minimum(np.maximum(mag, 0.7), 1.5)
+            ph = np.minimum(np.maximum(math.atan2(a_im, a_re), -_MAX_PHASE_RAD), _MAX_PHASE_RAD)
+            a_hat[b, r, 0], a_hat[b, r, 1] = lim * math.cos(ph), lim * math.sin(ph)
         for q in range(cmd_sos.shape[0]):  # the command's filters
             cmd = _biquad(cmd_sos[q], cmd_z, q, b, cmd, False)
         force[b] = np.minimum(np.maximum(cmd + probe[b], -c[10]), c[10])

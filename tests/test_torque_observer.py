@@ -31,10 +31,11 @@ def params():
     return PneumaticParams.from_model(build_model(load_scenario("tremor-severe")), 0)
 
 
-def _wrist_run(params, can, tremor_nm, force_n=None, seed=0):
+def _wrist_run(params, can, tremor_nm, force_n=None, seed=0, actuator=lambda command: command):
     """Simulate I θ̈ + c θ̇ + k θ = d + r·F exactly (zero-order hold over each tick) with the canceller `can`
-    observing; F is `force_n` (T,) (the canceller's command is then not applied) or, with None, the
-    canceller's own command. Returns the observer's tremor estimate (T,) and the force applied (T,)."""
+    observing; F is `force_n` (T,) (the canceller's command is then not applied) or, with None,
+    `actuator` of the canceller's own command. Returns the observer's tremor estimate (T,) and the force
+    applied (T,)."""
     i, c, k = WRIST.inertia_kg_m2, WRIST.damping_nm_s_rad, WRIST.stiffness_nm_rad
     m = np.zeros((3, 3))
     m[:2, :2] = [[0.0, 1.0], [-k / i, -c / i]]
@@ -57,7 +58,7 @@ def _wrist_run(params, can, tremor_nm, force_n=None, seed=0):
         command = float(can.command(np.array([7.0]))[0])
         est[n] = can.tremor_nm[0]
         if force_n is None:
-            f = command  # applied over the tick
+            f = actuator(command)  # applied over the tick
         applied[n] = f
         x = phi @ x + gam * (d + ARM_M * f)
     return est, applied
@@ -260,3 +261,16 @@ def test_a_probe_is_clear_of_the_tremor_by_the_leakage_of_its_harmonics():
     assert clear.tolist() == [[False, True, True]]
     clear = clear_of_tremor(f, probe, np.array([6.0]), np.array([[0.03, 0.01]]), 1.2, 0.1)
     assert clear.tolist() == [[False, True, False]]  # a strong 2nd harmonic 1.6 bins from 10.7 Hz
+
+
+def test_the_learnt_actuator_response_stays_within_its_bounds(params):
+    """An actuator that delivers the command inverted (180° at every frequency, as a saturating or failed
+    one may look): the learnt α_r stays within |α| 0.7 … 1.5 and |arg α| ≤ 45°, so the cancellation never
+    learns to push with the tremor."""
+    t, tremor, _ = _signals(duration_s=3.0)
+    can = _observer(params, options=TorqueOptions(identify=False, learning_rate=2e-2))
+    _wrist_run(params, can, tremor, actuator=lambda command: -command)
+    alpha = can.actuator_response[0]
+    assert np.all((np.abs(alpha) >= 0.7 - 1e-9) & (np.abs(alpha) <= 1.5 + 1e-9))
+    assert np.all(np.abs(np.degrees(np.angle(alpha))) <= 45.0 + 1e-6)
+    assert np.any(np.abs(np.degrees(np.angle(alpha))) > 40.0)  # it was pushed to the bound
