@@ -246,8 +246,7 @@ def _baseline(scenario: Scenario, baseline, out_dir, progress):
     if text == "auto":
         if scenario.orthosis_mode == "off":
             return None, "self", None
-        # the same plant (the same [uncertainty] draw) without the orthosis, hence without its faults
-        off = dataclasses.replace(scenario, orthosis_mode="off", baseline="none", checks=(), faults=())
+        off = scenario.orthosis_off()
         sub = None if out_dir is None else Path(out_dir) / "baseline"
         cb = progress if callable(progress) else (
             ProgressBar(f"{scenario.name} (baseline, orthosis off)", off.settle_s + off.duration_s)

@@ -380,11 +380,6 @@ def _simulate_members(scenarios: list[Scenario], plants: list[_Plant], nthread: 
     return out
 
 
-def baseline_scenario(scenario: Scenario) -> Scenario:
-    """The orthosis-off twin `orthosim run` uses as the automatic baseline."""
-    return dataclasses.replace(scenario, orthosis_mode="off", baseline="none", checks=())
-
-
 def _baseline_key(s: Scenario):
     """What the off run depends on (not the profile or the gains: the strategy does not run)."""
     return (str(s.model_path()), s.seed, s.tremor, s.voluntary, s.duration_s, s.settle_s, s.control_rate_hz,
@@ -422,7 +417,7 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 0, baselines: dic
         if s.orthosis_mode != "off" and str(s.baseline) == "auto":
             key = _baseline_key(s)
             if key not in baselines:
-                need.setdefault(key, baseline_scenario(s))
+                need.setdefault(key, s.orthosis_off())
     if need:
         sims = _simulate_grouped(list(need.values()), nthread)
         for key, sim in zip(need, sims):
@@ -447,6 +442,6 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 0, baselines: dic
     return results
 
 
-__all__ = ["BatchForearmPlant", "MemberSeededSensors", "SHARED_FIELDS", "baseline_scenario", "check_batchable",
+__all__ = ["BatchForearmPlant", "MemberSeededSensors", "SHARED_FIELDS", "check_batchable",
            "draws_share_a_loop",
            "run_batch", "simulate_batch"]

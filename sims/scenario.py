@@ -241,6 +241,21 @@ class Scenario:
         _positive_time("duration_s", duration_s)
         return dataclasses.replace(self, duration_s=float(duration_s))
 
+    def orthosis_off(self) -> "Scenario":
+        """The automatic baseline of a tremor run (`baseline = "auto"`), for `orthosim run` and the batched
+        runs alike: the same scenario, seed and plant (the same `[uncertainty]` draw) with the orthosis
+        worn but vented (`orthosis.mode = "off"`), without checks and without faults.
+
+        Without faults: the baseline stands for the wearer's tremor without the orthosis's action, the
+        reference of every tremor reduction (the fault windows' too, sims/faults.py), and every fault kind
+        is a failure of that action (supply, pressure sensors, valves). In the vented run a fault would
+        also act only in part: the valves held at -1 connect the chambers to the exhaust, so a supply drop
+        reaches none; no controller runs, so a faulty pressure reading feeds nothing and a stuck valve's
+        command is not applied; a hose off a chamber already at atmosphere barely changes its pressure.
+        So one baseline serves a scenario with and without its faults (the batched runs share it:
+        `batch._baseline_key`)."""
+        return dataclasses.replace(self, orthosis_mode="off", baseline="none", checks=(), faults=())
+
 
 # ----------------------------------------------------------------------------------------------------
 # Reading tables with errors that name the key

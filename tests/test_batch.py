@@ -74,6 +74,30 @@ def test_off_batch_and_metrics_match_run_scenario():
         assert metrics[key] == pytest.approx(ref.metrics[key], rel=1e-9, abs=1e-12), key
 
 
+def test_a_fault_scenarios_baseline_is_the_same_in_orthosim_run_and_run_batch(tmp_path):
+    """Both paths run `Scenario.orthosis_off()` (faults cleared) as the automatic baseline: the traces.csv
+    `orthosim run` writes to DIR/baseline/ is byte for byte that of run_batch's baseline, and the metrics
+    taken from the baseline are equal."""
+    import json
+
+    from orthosim.sims.cli import main
+
+    sets = ["duration_s=1.0", "metrics.lock_on_s=0.4",  # a plant fault and a sensor fault inside the run
+            'faults=[{kind="vented", start_s=0.5, end_s=0.8}, {kind="sensor_dropout", chamber="b", start_s=0.5}]']
+    out = tmp_path / "run"
+    assert main(["run", "fault-vented", "--set", *sets, "--no-rrd", "--out", str(out)]) == 0
+    cache = {}
+    (_, metrics), = run_batch([load_scenario("fault-vented", sets)], baselines=cache)
+    (base,) = cache.values()
+    base.write_csv(tmp_path / "batch-baseline.csv")
+    assert (tmp_path / "batch-baseline.csv").read_bytes() == (out / "baseline" / "traces.csv").read_bytes()
+    ran = json.loads((out / "metrics.json").read_text())
+    config = json.loads((out / "baseline" / "metrics.json").read_text())["scenario_config"]
+    assert config["faults"] == [] and config["orthosis_mode"] == "off" and ran["scenario_config"]["faults"]
+    for key in ("tremor_amplitude_baseline_deg", "voluntary_error_baseline_deg"):
+        assert metrics[key] == ran[key], key
+
+
 def test_batch_refuses_members_that_cannot_share_a_loop():
     a = load_scenario("tremor-severe", SHORT)
     b = load_scenario("tremor-severe", SHORT + ["orthosis.estimator=bandpass"])
