@@ -1,33 +1,41 @@
 """The `orthosim` command line.
 
-Exit status: 0 success, 1 a check failed, 2 bad usage or input (the message names what was wrong).
-User errors print one line to stderr, never a traceback.
+Exit status: 0 success, 1 a check failed, 2 bad usage or input (the message names what was wrong),
+130 interrupted (Ctrl-C). User errors and Ctrl-C print one line to stderr, never a traceback.
+
+The console script imports this module before `main` runs, so it imports nothing at its top but the
+standard library's os, sys, signal and threading (sims/interrupt.py): argparse, the commands' modules
+and what they import (numpy, mujoco, numba) are imported inside `main`, where a Ctrl-C is caught.
 """
 
 from __future__ import annotations
 
-import argparse
+import os
 import sys
-from importlib import metadata
-from pathlib import Path
+
+from orthosim.sims import interrupt
 
 
 def _version() -> str:
+    from importlib import metadata
+
     try:
         return metadata.version("orthosim")
     except metadata.PackageNotFoundError:
         return "unknown (not installed)"
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that exits with status 2 and one line of message on bad usage."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def _build_parser() -> argparse.ArgumentParser:
+    import argparse
+    from pathlib import Path
+
+    class _Parser(argparse.ArgumentParser):
+        """argparse that exits with status 2 and one line of message on bad usage."""
+
+        def error(self, message: str) -> None:  # type: ignore[override]
+            self.print_usage(sys.stderr)
+            self.exit(2, f"{self.prog}: error: {message}\n")
+
     parser = _Parser(prog="orthosim", description="Pneumatic tremor-suppression orthosis simulator.")
     parser.add_argument("--version", action="version", version=f"orthosim {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -89,6 +97,33 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run `orthosim ARGV` and return its exit status. A Ctrl-C that no command handles itself (while the
+    modules are imported, the parser is built, the summary is printed) prints one line and returns 130.
+
+    `argv` None: the program's own arguments, as the console script and `python -m` call it. Then Ctrl-C
+    is also caught where Python would lose it (in an extension module's initialisation, in a callback
+    from C: sims/interrupt.py), and once the command has returned a Ctrl-C ends the process at once
+    (killed by SIGINT, the shell's status 130) instead of interrupting Python's shutdown with a
+    traceback; MuJoCo loads no GL unless MUJOCO_GL says otherwise."""
+    program = argv is None
+    try:
+        if program:
+            # no command renders with MuJoCo: without this, `import mujoco` probes for GLFW in child
+            # Pythons, which a terminal's Ctrl-C reaches too (each printing its own traceback)
+            os.environ.setdefault("MUJOCO_GL", "disable")
+            interrupt.install()
+        return _main(argv)
+    except KeyboardInterrupt:
+        words = [a for a in (sys.argv[1:] if program else argv) if not a.startswith("-")]
+        print(f"orthosim{' ' + words[0] if words else ''}: error: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        if program:
+            interrupt.ending = True
+            interrupt.end()
+
+
+def _main(argv: list[str] | None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     if args.command is None:

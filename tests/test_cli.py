@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -97,3 +100,42 @@ def test_malformed_scenario_file_exits_2(tmp_path):
     wrong.write_text('duration_s = 1\n[reference.force]\namplitude_n = "8"\nfrequency_hz = 5\n')
     r = orthosim("run", str(wrong), cwd=tmp_path)
     assert r.returncode == 2 and "reference.force.amplitude_n" in r.stderr and "a number" in r.stderr
+
+
+def _mapped(pid: int, name: str) -> bool:
+    try:
+        return name in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:  # the process has ended
+        return False
+
+
+CONSOLE_SCRIPT = Path(sys.executable).with_name("orthosim")
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="watches /proc/PID/maps (Linux)")
+@pytest.mark.parametrize("entry, delay_s", [("script", 0.1), ("script", 0.3), ("script", 0.6), ("-m", 0.3)])
+def test_ctrl_c_while_importing_exits_130_with_one_line(tmp_path, entry, delay_s):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) delay_s after `orthosim run` starts,
+    while it imports numpy, mujoco, numba, scipy. Not before `main` runs (the interpreter's own start-up
+    is Python's): that numpy, imported only inside `main`, is mapped tells that it does. On a loaded
+    machine the run may have got further by then: the outcome must be the same."""
+    if entry == "script" and not CONSOLE_SCRIPT.exists():
+        pytest.skip(f"no console script {CONSOLE_SCRIPT} (not installed with pip)")
+    cmd = [str(CONSOLE_SCRIPT)] if entry == "script" else [sys.executable, "-m", "orthosim.sims.cli"]
+    out = tmp_path / "out"
+    start = time.monotonic()
+    p = subprocess.Popen([*cmd, "run", "tremor-severe", "--no-rrd", "--out", str(out)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        while (time.monotonic() - start < delay_s or not _mapped(p.pid, "numpy")) and p.poll() is None:
+            time.sleep(0.005)
+        assert p.poll() is None, f"ended before the interrupt: {p.communicate()}"
+        os.killpg(p.pid, signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, stderr
+    assert len(stderr.splitlines()) == 1 and "Traceback" not in stderr, stderr
+    assert stderr.startswith("orthosim run: error: interrupted") and stdout == ""
+    assert not out.exists() or not any(out.iterdir())
