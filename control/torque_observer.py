@@ -33,8 +33,8 @@ Per tick, over a batch of B members (one compiled kernel each half):
    the frame, x_r = p_r + j q_r, ẋ_r its rate state), and α_r the rest of the actuator's response at
    r f̂ — pressure loop, valve and
    any delay — learnt online by normalised LMS from the measured force against the commanded phasors
-   (initial 1, |α_r| kept in 0.7–1.5 and |arg α_r| ≤ 45°). Nothing is cancelled before a member's first identification
-   window has closed.
+   (initial 1, |α_r| kept in 0.7–1.5 and |arg α_r| ≤ 45°). Nothing is cancelled before a member's first
+   identification window has closed.
    Learning Â_r closes the error-driven loop: a residual at r f̂ means the force misses the command
    there, and Â_r moves until it does not (docs/tremor.md, "Why the loop is stable").
 
@@ -189,7 +189,7 @@ def _biquad(cf, z, i, b, x, first):
 #: Indices of the constants array of the kernels (`TorqueCanceller._consts`).
 _CONSTANTS = ("area_a_m2", "area_b_m2", "atm_pa", "position_var_m2", "dt_s", "gain", "learning_rate",
               "min_w", "max_w", "initial_w", "max_force_n", "bias_var", "harmonic_var", "velocity_var", "harmonic_floor",
-              "rate_var", "max_offset")
+              "rate_var")
 
 
 @_k.jit
@@ -255,7 +255,7 @@ def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, pro
             dw = 0.0
             if ax > 0.0:
                 dw = (s[b, i + 3] * x.real - s[b, i + 2] * x.imag) / ax
-                dw = np.minimum(np.maximum(dw, -c[16] * (r + 1) * w), c[16] * (r + 1) * w)
+                dw = np.minimum(np.maximum(dw, -_MAX_OFFSET * (r + 1) * w), _MAX_OFFSET * (r + 1) * w)
             wr = ((r + 1) * w + dw) * dt
             h = _biquad_response(hpc, wr)
             d = x / h
@@ -361,8 +361,7 @@ class TorqueCanceller:
                   "max_w": 2 * math.pi * o.max_frequency_hz, "initial_w": 2 * math.pi * o.initial_frequency_hz,
                   "max_force_n": o.max_force_n, "bias_var": o.bias_noise_nm ** 2,
                   "harmonic_var": o.harmonic_noise_per_sqrt_s ** 2, "harmonic_floor": o.harmonic_noise_floor_nm,
-                  "rate_var": o.harmonic_rate_noise ** 2, "velocity_var": o.velocity_noise_rad_s ** 2,
-                  "max_offset": _MAX_OFFSET}
+                  "rate_var": o.harmonic_rate_noise ** 2, "velocity_var": o.velocity_noise_rad_s ** 2}
         self._consts = np.array([consts[k] for k in _CONSTANTS])
         self._hp = np.array(_butterworth2(o.highpass_hz, self.dt_s, True))
         # the command's 2nd-order low-pass and high-pass, each where its corner is set

@@ -140,8 +140,8 @@ class ProbeIdentifier:
 
     Per tick: `probe_force(t_s, tremor_hz)` (B,) to add to the command, then `observe(t_s, theta_rad,
     tau_nm, tremor_rad)`, `tremor_rad` a callable giving the motion amplitudes (B, M) of the tremor's
-    harmonics, called when a window closes. `settled` (B,) turns True for a member once it is accepted or out of attempts;
-    `accepted` (B,) says which, `attempts` (B,) in how many windows each probed, `result` (B, 3) holds
+    harmonics, called when a window closes. `settled` (B,) turns True for a member once it is accepted or
+    out of attempts; `accepted` (B,) says which, `attempts` (B,) in how many windows each probed, `result` (B, 3) holds
     their (I, c, k) (the prior elsewhere),
     `frequency_hz`, `impedance` and `used` (B, P) the probes, impedances and which of them were clear of
     the tremor (`clear_of_tremor` about the f̂ at the window's end) in each member's last window. Each
