@@ -165,10 +165,6 @@ class ControllerSpec:
     delay_ticks: int = 0
 
     @property
-    def options_dict(self) -> dict[str, Any]:
-        return dict(self.options)
-
-    @property
     def make_options(self) -> dict[str, Any]:
         """The options `make_controller` gets: the file's, with a controller's delay predictor
         (`predict_ticks`, control/predictor.py) set to `delay_ticks` unless the file gives it."""

@@ -98,7 +98,7 @@ def test_controller_and_sensor_options_are_validated_by_their_dataclasses():
     msg = _err(overrides=["sensors.pressure_noise_pa=-1"])
     assert "sensors.pressure_noise_pa" in msg and ">= 0" in msg
     s = validate(apply_overrides(BASE, ["controller.eta_1_pa_s=2e6", "sensors.pressure_noise_pa=0"]))
-    assert s.controller.options_dict == {"eta_1_pa_s": 2e6} and dict(s.sensors) == {"pressure_noise_pa": 0}
+    assert dict(s.controller.options) == {"eta_1_pa_s": 2e6} and dict(s.sensors) == {"pressure_noise_pa": 0}
 
 
 def test_overrides_parse_toml_literals_and_bare_words():
