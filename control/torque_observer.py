@@ -26,13 +26,13 @@ Per tick, over a batch of B members (one compiled kernel each half):
    the high-passed tremor torque; the random walks w let amplitude and phase drift.
 3. **Cancellation** (`command`): the orthosis force whose torque cancels each harmonic when it arrives,
 
-       Fd = −g Σ_r Re{ (p_r + j q_r) / (H(ω_r) · r · C(ω_r) · α_r) },   ω_r = r ω̂ + Im(ẋ_r/x_r)
+       Fd = −g Σ_r Re{ (p_r + j q_r) / (H(ω_r) · r · C(ω_r) · α_r) },   ω_r = r ω̂ + Im(ẋ_r/x_r) − j Re(ẋ_r/x_r)
 
    with H the high-pass's exact discrete response (the tremor itself is not high-passed), C that of the
-   command's own filters, both at the harmonic's instantaneous frequency ω_r (its phasor's rotation in
-   the frame, x_r = p_r + j q_r, ẋ_r its rate state), and α_r the rest of the actuator's response at
-   r f̂ — pressure loop, valve and
-   any delay — learnt online by normalised LMS from the measured force against the commanded phasors
+   command's own filters, both at the harmonic's local complex frequency ω_r (x_r = p_r + j q_r, ẋ_r its
+   rate state: a phasor that grows and turns as e^{(σ + jδω)t} passes a filter G as G(r ω̂ + δω − jσ)
+   does, so the filters' delay of the tremor's envelope is compensated with its phase), and α_r the rest
+   of the actuator's response at r f̂ — pressure loop, valve and any delay — learnt online by normalised LMS from the measured force against the commanded phasors
    (initial 1, |α_r| kept in 0.7–1.5 and |arg α_r| ≤ 45°). Nothing is cancelled before a member's first
    identification window has closed.
    Learning Â_r closes the error-driven loop: a residual at r f̂ means the force misses the command
@@ -43,6 +43,7 @@ Units: SI (rad, N·m, N, s). `TorqueOptions` are the scenario's `[orthosis.torqu
 
 from __future__ import annotations
 
+import cmath
 import math
 from dataclasses import dataclass
 
@@ -57,7 +58,7 @@ from orthosim.control.wrist_identification import IdentificationOptions, ProbeId
 
 _MAX_HARMONICS = 3
 _MAX_PHASE_RAD = math.radians(45.0)  # bound of the learnt actuator phase arg α_r
-_MAX_OFFSET = 0.1  # bound of the instantaneous frequency's offset, relative to r f̂
+_MAX_OFFSET = 0.1  # bound of each part of the local complex frequency's offset ẋ/x, relative to r f̂
 _H0 = 3  # state index of the first harmonic: [θh, θ̇h, b, x_1, y_1, …]
 
 
@@ -167,8 +168,9 @@ def _zoh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndar
 
 @_k.jit
 def _biquad_response(cf, w_dt):
-    """H(e^{jωT}) of a biquad (b0, b1, b2, a1, a2)."""
-    z1 = complex(math.cos(w_dt), -math.sin(w_dt))
+    """H(e^{jωT}) of a biquad (b0, b1, b2, a1, a2); ω may be complex (ωT = w_dt): the response to a locally
+    exponential phasor, s = jω."""
+    z1 = cmath.exp(-1j * w_dt)
     z2 = z1 * z1
     return (cf[0] + cf[1] * z1 + cf[2] * z2) / (1.0 + cf[3] * z1 + cf[4] * z2)
 
@@ -250,13 +252,15 @@ def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, pro
         for r in range(m):
             i = _H0 + 4 * r
             x = complex(s[b, i], s[b, i + 1])
-            # the harmonic's instantaneous frequency: r·ω̂ plus the phasor's rotation in its frame, Im(ẋ/x)
+            # the harmonic's local complex frequency: r·ω̂ plus the phasor's own rate in its frame,
+            # ẋ/x = σ + jδω (growth and rotation), as s = jΩ: Ω = r·ω̂ + δω − jσ
             ax = x.real * x.real + x.imag * x.imag
-            dw = 0.0
+            rate = 0j
             if ax > 0.0:
-                dw = (s[b, i + 3] * x.real - s[b, i + 2] * x.imag) / ax
-                dw = np.minimum(np.maximum(dw, -_MAX_OFFSET * (r + 1) * w), _MAX_OFFSET * (r + 1) * w)
-            wr = ((r + 1) * w + dw) * dt
+                rate = complex(s[b, i + 2], s[b, i + 3]) * x.conjugate() / ax
+                lim = _MAX_OFFSET * (r + 1) * w
+                rate = complex(np.minimum(np.maximum(rate.real, -lim), lim), np.minimum(np.maximum(rate.imag, -lim), lim))
+            wr = ((r + 1) * w + rate.imag - 1j * rate.real) * dt
             h = _biquad_response(hpc, wr)
             d = x / h
             d_total += d.real

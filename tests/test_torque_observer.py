@@ -237,6 +237,22 @@ def test_the_cancellation_is_compensated_at_the_tremors_instantaneous_frequency(
         assert 20 * math.log10(np.std(left) / np.std(before)) < -33.0, corner
 
 
+def test_the_cancellation_is_compensated_for_the_tremors_growth(params):
+    """f̂ held at 7 Hz while the tremor's amplitude swings ±50 % at 0.5 Hz: the command's filters are
+    evaluated at each phasor's local complex frequency, so their delay of the envelope is compensated as
+    well as their phase (measured −41.2 dB without and −37.6 dB with a 2 Hz command high-pass; with the
+    phasor's rotation alone: −36.9 / −32.6 dB)."""
+    t = np.arange(int(6.0 / DT)) * DT
+    tremor = 0.2 * (1 + 0.5 * np.sin(2 * np.pi * 0.5 * t)) * np.sin(2 * np.pi * 7.0 * t)
+    sos = sps.butter(4, (3.0, 12.0), btype="band", fs=1.0 / DT, output="sos")
+    w = t > 2.0
+    for corner in (0.0, 2.0):
+        can = _observer(params, options=TorqueOptions(identify=False, command_highpass_hz=corner))
+        _, force = _wrist_run(params, can, tremor)
+        left, before = (sps.sosfiltfilt(sos, x)[w] for x in (tremor + ARM_M * force, tremor))
+        assert 20 * math.log10(np.std(left) / np.std(before)) < -35.0, corner
+
+
 def test_hann_leakage_bounds_the_windowed_dft_of_an_offset_tone():
     """The sidelobe envelope is an upper bound of a Hann-windowed single-bin DFT's response to a tone
     Δ bins away (1.5 … 8 bins) and meets it at the sidelobe peaks (within 10 %)."""
