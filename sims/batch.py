@@ -29,15 +29,12 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from orthosim.actuator import PneumaticParams
 from orthosim.actuator import kernels as _k
 from orthosim.control.sensors import SensorConfig, SensorSuite
 from orthosim.sims import loop as _loop
-from orthosim.sims.loop import (PLANT_WIDTH, ArmGeometry, ForearmPlant, PlantState, Simulation,
-                                WearerRun, make_wearer, run_tremor_loop, steps_per_tick, tick_times,
-                                build_model, make_canceller, observer_summary, _gather_state, _packed_views, _wearer_modules)
+from orthosim.sims.loop import ForearmPlant, PLANT_WIDTH, PlantState, Simulation, _gather_state, _packed_views
 from orthosim.sims.scenario import Scenario, ScenarioError
-from orthosim.sims.uncertainty import sample, sensor_config
+from orthosim.sims.uncertainty import sample
 
 # Scenario fields that must be equal across a batch (one model, one loop); the others may differ.
 SHARED_FIELDS = ("duration_s", "settle_s", "control_rate_hz", "physics", "controller", "sensors",
@@ -88,6 +85,7 @@ class BatchForearmPlant:
         self._time, self._act, self._qpos = b.bind("time"), b.bind("act"), b.bind("qpos")
         self._qvel, self._ctrl = b.bind("qvel"), b.bind("ctrl")
         self._ten_length, self._ten_velocity = b.bind("ten_length"), b.bind("ten_velocity")
+        self._plugin_state, self._fault_state = b.bind("plugin_state"), single.fault_state
         self._chambers = np.ascontiguousarray(self.chambers, dtype=np.int64)
         self._wearer = np.ascontiguousarray(self.wearer_actuators, dtype=np.int64)
         self._no_wearer = (np.zeros(0, dtype=np.int64), np.zeros((batch_size, 0)))
@@ -121,6 +119,10 @@ class BatchForearmPlant:
             self._wearer, _k.as_batch(wearer_ctrl, self._shapes["wearer"], "wearer_ctrl"))
         _write_ctrl(self._ctrl, self._chambers, _k.as_batch(valve_command, self._shapes["valve"], "valve_command"),
                     wearer, values)
+
+    def set_fault_inputs(self, inputs: np.ndarray) -> None:
+        """`ForearmPlant.set_fault_inputs` per member: inputs (B, 2, 2) into each simulation's plugin_state."""
+        self._plugin_state[:, self._fault_state] = inputs.reshape(self.batch_size, 4)
 
     def advance(self, nstep: int) -> None:
         """N physics steps on every member; kinematics and tendon velocities at the new state."""
@@ -218,56 +220,6 @@ def check_batchable(scenarios: Sequence[Scenario]) -> None:
 
 
 
-def _member_wearers(scenarios: Sequence[Scenario], times: np.ndarray, geometries: Sequence[ArmGeometry]):
-    """(members, ctrl (T, B, 3)): member i's `make_wearer(scenarios[i], times, geometries[i], 1)` (angle (T,),
-    velocity (T,), torque (T, 1), frequency (T, 1), ctrl (T, 1, 3)) as views, and the batch's wearer
-    commands. One `make_wearer` call per group of members that share what the wearer depends on besides the
-    seed (tremor and voluntary configs, the scenario file whose folder resolves replay paths, the arm)."""
-    groups: dict[tuple, list[int]] = {}
-    for i, s in enumerate(scenarios):
-        groups.setdefault((s.tremor, s.voluntary, s.source, id(geometries[i])), []).append(i)
-    members = [None] * len(scenarios)
-    for idx in groups.values():
-        angle, velocity, torque, freq, ctrl = make_wearer(scenarios[idx[0]], times, geometries[idx[0]], len(idx),
-                                                          seeds=[scenarios[i].seed for i in idx])
-        for j, i in enumerate(idx):
-            members[i] = (angle, velocity, torque[:, j:j + 1], freq[:, j:j + 1], ctrl[:, j:j + 1])
-    # one group (the usual batch): its commands are the batch's; else the members' in order
-    return members, ctrl if len(groups) == 1 else np.concatenate([m[4] for m in members], axis=1)
-
-
-def _member_view(batch_obj, arrays: Sequence[str], sl: slice, **fields):
-    """A shallow copy of `batch_obj` whose `arrays` (T, B, ...) are the member's (T, 1, ...) views `sl`,
-    with `fields` set."""
-    member = object.__new__(type(batch_obj))
-    vars(member).update(vars(batch_obj), **{name: getattr(batch_obj, name)[:, sl] for name in arrays}, **fields)
-    return member
-
-
-@dataclasses.dataclass
-class _Plant:
-    """One `[uncertainty]` draw's compiled plant and what the orthosis makes of it."""
-
-    model: mujoco.MjModel
-    params: PneumaticParams  # the true plant
-    nominal: PneumaticParams  # what the controller believes
-    geometry: ArmGeometry  # the wearer's arm as it is
-    orthosis: ArmGeometry  # the cuff geometry the orthosis believes
-
-    def loop_key(self) -> tuple:
-        """What members need equal to share one loop: the controller's model, the orthosis's geometry."""
-        g = self.orthosis
-        return self.nominal, g.wrist_rad.tobytes(), g.xp_m.tobytes(), g.moment_arm_m.tobytes()
-
-
-def _draw_plant(scenario: Scenario, model: mujoco.MjModel | None) -> _Plant:
-    model = model or build_model(scenario)
-    params = PneumaticParams.from_model(model, 0)
-    geometry = ArmGeometry.from_model(model, ForearmPlant(model))
-    return _Plant(model, params, _loop.nominal_params(scenario, params), geometry,
-                  _loop.orthosis_geometry(scenario, geometry))
-
-
 def draws_share_a_loop(uncertainty) -> bool:
     """Whether members that differ only in their draw of these `[uncertainty]` ranges run as one batch
     (`simulate_batch`): not with a drawn sensor noise (the piston-rate estimator's gain follows it) or
@@ -279,13 +231,14 @@ def simulate_batch(scenarios: Sequence[Scenario], *, nthread: int = 0,
                    progress: Callable[[int, int], None] | None = None,
                    model: mujoco.MjModel | None = None) -> list[Simulation]:
     """Run the tremor closed loop for every scenario at once (member i = scenarios[i]); return one
-    `loop.Simulation` per member, as `loop.simulate` would for that scenario alone. A member's recording,
-    references and estimator outputs (T, 1, ...) are views of its column of the batch's (T, B, ...) arrays
-    (no copies: traces copy what they keep). Members whose `[uncertainty]` draws differ each get their own
-    compiled model (their plant and wearer; `Batch.set_models`) in one batch, as long as they share the
-    controller's nominal model, the orthosis's cuff geometry, the delay and the sensors but for their
-    offsets and drifts; members that do not run as one batch per such group, in turn. `model`, if given,
-    is that of the members' single draw."""
+    `loop.Simulation` per member, as `loop.simulate` would for that scenario alone (`runs.build_run`
+    sets up both). Members whose `[uncertainty]` draws differ each get their own compiled model (their
+    plant and wearer; `Batch.set_models`) in one batch, as long as they share the controller's nominal
+    model, the orthosis's cuff geometry, the delay and the sensors but for their offsets and drifts
+    (`runs.loop_key`); members that do not run as one batch per such group, in turn. Each member keeps
+    its own `[[faults]]`. `model`, if given, is that of the members' single draw."""
+    from orthosim.sims.runs import build_run, loop_key, member_plant
+
     scenarios = list(scenarios)
     check_batchable(scenarios)
     draws: dict = {}
@@ -294,89 +247,20 @@ def simulate_batch(scenarios: Sequence[Scenario], *, nthread: int = 0,
     if model is not None and len(draws) > 1:
         raise ValueError("simulate_batch: a given model serves one [uncertainty] draw; these members draw "
                          f"{len(draws)}")
-    plants: list[_Plant] = [None] * len(scenarios)  # type: ignore[list-item]
+    plants = [None] * len(scenarios)
     for members in draws.values():
-        plant = _draw_plant(scenarios[members[0]], model)
+        plant = member_plant(scenarios[members[0]], model)
         for i in members:
             plants[i] = plant
     groups: dict[tuple, list[int]] = {}
     for i, s in enumerate(scenarios):
-        key = (plants[i].loop_key(), _loop.run_delay_ticks(s), shared_sensor_config(sensor_config(s)))
-        groups.setdefault(key, []).append(i)
+        groups.setdefault(loop_key(s, plants[i]), []).append(i)
     out: list[Simulation] = [None] * len(scenarios)  # type: ignore[list-item]
     for members in groups.values():
-        sims = _simulate_members([scenarios[i] for i in members], [plants[i] for i in members], nthread, progress)
-        for i, sim in zip(members, sims):
+        run = build_run([scenarios[i] for i in members], [plants[i] for i in members], batched=True,
+                        nthread=nthread)
+        for i, sim in zip(members, run.simulate(progress)):
             out[i] = sim
-    return out
-
-
-def _simulate_members(scenarios: list[Scenario], plants: list[_Plant], nthread: int, progress) -> list[Simulation]:
-    """`simulate_batch` for members that share one loop (each on its draw's plant)."""
-    from orthosim.control import make_controller
-    from orthosim.control.desired import desired_pressures
-    from orthosim.control.suppression import CancelGains, StiffnessProfile, Suppressor
-    from orthosim.sims.reference import OnlineReferenceTable
-
-    s0, p0 = scenarios[0], plants[0]
-    b = len(scenarios)
-    nstep = steps_per_tick(p0.model, s0.control_rate_hz)
-    plant = BatchForearmPlant(p0.model, b, nthread)
-    if any(p.model is not p0.model for p in plants):
-        plant.batch.set_models([p.model for p in plants])
-    nominal = p0.nominal  # what the controller believes (the same for every member)
-    times = tick_times(s0)
-    dt = s0.control_dt_s
-    # per member (angle (T,), velocity (T,), torque, frequency (T, 1), wearer_ctrl (T, 1, 3)), kept for its
-    # WearerRun; the loop needs the commands of the whole batch (T, B, 3)
-    members, ctrl = _member_wearers(scenarios, times, [p.geometry for p in plants])
-    angle0 = np.array([m[0][0] for m in members])  # (B,) the voluntary target at the first tick
-    vent = s0.orthosis_mode == "off"
-
-    _, estimation = _wearer_modules()
-    try:
-        canceller = make_canceller(s0, nominal, b) if "torque" in s0.strategy else None
-        estimator = estimation.make_estimator(
-            s0.estimator, dt, b, **dict(s0.estimator_options),
-            input_response=None if canceller is None else canceller.signal_response)
-        cancel, margin = (([s.cancel or CancelGains() for s in scenarios], 0.0) if canceller is None
-                          else canceller.options.suppressor_gains())
-        suppressor = Suppressor(s0.strategy, nominal, dt, b,
-                                profile=[s.profile or StiffnessProfile() for s in scenarios],
-                                cancel=cancel, margin_pa=margin)
-        suppressor.canceller = canceller
-        controller = make_controller(s0.controller.type, nominal, dt, b, **s0.controller.make_options)
-        sensors = MemberSeededSensors([sensor_config(s) for s in scenarios], dt, [s.seed for s in scenarios])
-    except (TypeError, ValueError) as exc:
-        raise ScenarioError("orthosis", message=f"batch set-up: {exc}") from None
-    base_k = np.broadcast_to(np.asarray(suppressor.base_stiffness_n_m, dtype=float), (b,))
-    refs = OnlineReferenceTable(times, b, mean_force_n=0.0, mean_stiffness_n_m=0.0)
-    if vent:
-        gauge = np.zeros((b, 2))
-    else:
-        x0 = np.array([p.geometry.xp_from_wrist(a) for p, a in zip(plants, angle0)])
-        # eq. 17 at the references' means, as `loop.desired_mean_pressures` member by member
-        gauge = np.asarray(desired_pressures(nominal, 0.0, base_k, x0).pressure_pa) - p0.params.supply.atm_pressure
-        controller.reset(b)
-        suppressor.reset(b)
-    estimator.reset(b)
-    plant.reset(float(times[0]) if len(times) else 0.0, gauge, angle0, ctrl[0], p0.model.qpos0.copy())
-    rec, (wrist_meas, est_x, est_f, est_a, torque_est) = run_tremor_loop(
-        plant, controller, sensors, estimator, suppressor, refs, ctrl, p0.orthosis,
-        nstep, vent=vent, progress=progress, delay_ticks=_loop.run_delay_ticks(s0))
-    unstable = np.asarray(rec.unstable, dtype=bool)
-    observers = observer_summary(suppressor, vent)
-    rec_arrays, ref_arrays = ([name for name, value in vars(x).items() if isinstance(value, np.ndarray)
-                               and value.ndim >= 2] for x in (rec, refs))  # the (T, B, ...) arrays
-    out = []
-    for i, (s, p) in enumerate(zip(scenarios, plants)):
-        sl = slice(i, i + 1)
-        r = _member_view(rec, rec_arrays, sl, time_s=rec.time_s.copy(), unstable=bool(unstable[i]))
-        rf = _member_view(refs, ref_arrays, sl, mean_stiffness_n_m=float(base_k[i]))
-        sim = Simulation(r, rf, p.params, p.model, nstep, s, None)
-        sim.wearer = WearerRun(*members[i], p.geometry, wrist_meas[:, sl], est_x[:, sl], est_f[:, sl], est_a[:, sl],
-                               torque_est[:, sl], None if observers is None else [observers[i]])
-        out.append(sim)
     return out
 
 

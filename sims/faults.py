@@ -18,8 +18,8 @@
     a leak with the valve still connected, e.g. a cracked fitting).
 
 What each kind touches (`FaultSchedule`): supply_drop and vented the plant, through the plugin's runtime
-fault inputs (actuator_dynprm[2] supply change and [1] leak area, docs/pneumatic.md "Extras, default
-off"); sensor_dropout and sensor_stuck the pressure measurement the controller gets (never NaN: a real
+fault inputs (each simulation's plugin_state: per chamber the leak area and the supply change,
+docs/pneumatic.md "Extras, default off"); sensor_dropout and sensor_stuck the pressure measurement the controller gets (never NaN: a real
 ADC gives a number, here the clipped bottom or top of the range or the held sample); valve_stuck (and a
 vented chamber's disconnected valve) the valve command written to the plant after the controller (the
 controller is not told). The controller keeps
@@ -132,65 +132,89 @@ def parse_faults(data: Any, duration_s: float, key: str = "faults") -> tuple[Fau
 
 
 class FaultSchedule:
-    """The run's faults, tick by tick. The loop calls `measurement(k, meas)` after the sensors (sets the
-    plant's fault inputs for tick k and returns what the controller sees) and `command(k, out)` after the
-    controller (returns what the valves get). Both return their argument untouched when nothing is active."""
+    """The faults of B members (one tuple of `Fault` each, a single run's being B = 1), tick by tick. The
+    loop calls `measurement(k, meas)` after the sensors (sets the plant's fault inputs for tick k and
+    returns what the controller sees) and `command(k, out)` after the controller (returns what the valves
+    get). Both return their argument untouched when nothing is active.
+
+    Member b's faults act on its row alone, in the order of its tuple, so each member sees exactly what
+    the single run of its scenario sees. Members that share a fault (at the same position of their
+    tuples) are one group, applied to all of them at once. The plant faults reach the plant through
+    `plant.set_fault_inputs` (the plugin's per-simulation fault inputs), written only on the ticks where
+    they change; nothing is written into the model."""
 
     def __init__(self, faults, times_s: np.ndarray, plant, pressure_range_pa: tuple[float, float]):
-        self.faults = tuple(faults)
+        members = [tuple(f) for f in faults]
+        if len(members) != plant.batch_size:
+            raise ValueError(f"expected one tuple of faults per member ({plant.batch_size}), got {len(members)}")
+        groups: dict[tuple[int, Fault], list[int]] = {}
+        for b, member in enumerate(members):
+            for j, f in enumerate(member):
+                groups.setdefault((j, f), []).append(b)
+        order = sorted(groups, key=lambda key: key[0])  # each member's faults in its own order
+        self.faults = tuple(f for _, f in order)
+        self.members = [np.array(groups[key]) for key in order]
         t = np.asarray(times_s)
         self.active = np.array([(t >= f.start_s) & (t < f.end_s) for f in self.faults]).reshape(len(self.faults), len(t))
         self.any_active = self.active.any(axis=0)
         self.plant = plant
-        self.model = getattr(plant, "model", None)
-        self.chambers = np.asarray(plant.chambers)
         self.p_min, self.p_max = pressure_range_pa
         self.held: dict[int, np.ndarray] = {}
         self.last_meas = None
-        self._inputs = np.zeros((2, 2))  # per chamber: leak area, supply change
-        self._plant_faults = any(f.kind in ("supply_drop", "vented") for f in self.faults)
-        if self._plant_faults and self.model is None:
+        plant_faults = [i for i, f in enumerate(self.faults) if f.kind in ("supply_drop", "vented")]
+        if plant_faults and not hasattr(plant, "set_fault_inputs"):
             from orthosim.sims.loop import RunError
 
-            raise RunError("supply_drop / vented faults need a MuJoCo plant (plant.model)")
+            raise RunError("supply_drop / vented faults need a plant with fault inputs (plant.set_fault_inputs)")
+        self._inputs = self._input_changes(plant_faults, plant.batch_size)
 
-    def _set_inputs(self, k: int) -> None:
-        inputs = np.zeros((2, 2))
-        for i, f in enumerate(self.faults):
-            if not self.active[i, k]:
-                continue
-            for c in f.chambers:
-                if f.kind == "vented":
-                    inputs[c, 0] += f.leak_area_m2
-                elif f.kind == "supply_drop":
-                    inputs[c, 1] -= f.pressure_pa
-        if not np.array_equal(inputs, self._inputs):
-            self._inputs = inputs
-            self.model.actuator_dynprm[self.chambers, 1] = inputs[:, 0]
-            self.model.actuator_dynprm[self.chambers, 2] = inputs[:, 1]
+    def _input_changes(self, plant_faults: list[int], batch_size: int) -> dict[int, np.ndarray]:
+        """{tick: the plant's fault inputs (B, 2, 2) from that tick on}, on the ticks where they change
+        (per member and chamber: leak area to the atmosphere (m²), supply pressure change (Pa))."""
+        if not plant_faults:
+            return {}
+        act = self.active[plant_faults]
+        edges = np.flatnonzero(np.any(act[:, 1:] != act[:, :-1], axis=0)) + 1
+        changes, last = {}, np.zeros((batch_size, 2, 2))
+        for k in ([0] if act.size and act[:, 0].any() else []) + edges.tolist():
+            inputs = np.zeros((batch_size, 2, 2))
+            for i in plant_faults:
+                if not self.active[i, k]:
+                    continue
+                f, rows = self.faults[i], self.members[i]
+                for c in f.chambers:
+                    if f.kind == "vented":
+                        inputs[rows, c, 0] += f.leak_area_m2
+                    else:
+                        inputs[rows, c, 1] -= f.pressure_pa
+            if not np.array_equal(inputs, last):
+                changes[k] = last = inputs
+        return changes
 
     def measurement(self, k: int, meas):
-        if self._plant_faults:
-            self._set_inputs(k)
+        inputs = self._inputs.get(k)
+        if inputs is not None:
+            self.plant.set_fault_inputs(inputs)
         if meas is None:
             return meas
         if not self.any_active[k]:
             self.last_meas = meas
             return meas
         p = None
-        for i, f in enumerate(self.faults):
-            if not self.active[i, k] or f.kind not in ("sensor_dropout", "sensor_stuck"):
+        for i in np.flatnonzero(self.active[:, k]):
+            f, rows = self.faults[i], self.members[i]
+            if f.kind not in ("sensor_dropout", "sensor_stuck"):
                 continue
             if p is None:
                 p = np.array(meas.pressure_pa, dtype=float, copy=True)
             for c in f.chambers:
                 if f.kind == "sensor_dropout":
-                    p[:, c] = self.p_min if f.reading == "min" else self.p_max
+                    p[rows, c] = self.p_min if f.reading == "min" else self.p_max
                 else:
                     if i not in self.held:
                         prev = self.last_meas if self.last_meas is not None else meas
                         self.held[i] = np.array(prev.pressure_pa, dtype=float, copy=True)
-                    p[:, c] = self.held[i][:, c]
+                    p[rows, c] = self.held[i][rows, c]
         self.last_meas = meas
         if p is None:
             return meas
@@ -200,34 +224,30 @@ class FaultSchedule:
         if not self.any_active[k]:
             return out
         u = None
-        for i, f in enumerate(self.faults):
-            if self.active[i, k] and (f.kind == "valve_stuck" or (f.kind == "vented" and not f.valve_connected)):
+        for i in np.flatnonzero(self.active[:, k]):
+            f, rows = self.faults[i], self.members[i]
+            if f.kind == "valve_stuck" or (f.kind == "vented" and not f.valve_connected):
                 if u is None:
                     u = np.array(out.valve_command, dtype=float, copy=True)
                 for c in f.chambers:
-                    u[:, c] = f.command if f.kind == "valve_stuck" else 0.0
+                    u[rows, c] = f.command if f.kind == "valve_stuck" else 0.0
         if u is None:
             return out
         return dataclasses.replace(out, valve_command=u)
 
-    def clear(self) -> None:
-        """Reset the plant's fault inputs (the model may be reused)."""
-        if self._plant_faults:
-            self.model.actuator_dynprm[self.chambers, 1:3] = 0.0
-            self._inputs = np.zeros((2, 2))
 
-
-def make_schedule(scenario, times_s, plant) -> FaultSchedule | None:
-    """The scenario's `FaultSchedule` (None without faults)."""
-    if not scenario.faults:
+def make_schedule(scenarios, times_s, plant) -> FaultSchedule | None:
+    """The `FaultSchedule` of a run's members (`scenarios`, one per member; None when none has faults).
+    The sensor range (a dropout's reading) is the first member's: members of one run share the sensors."""
+    if not any(s.faults for s in scenarios):
         return None
     from orthosim.control.sensors import SensorConfig
 
     try:
-        cfg = SensorConfig(**dict(scenario.sensors))
+        cfg = SensorConfig(**dict(scenarios[0].sensors))
     except (TypeError, ValueError):
         cfg = SensorConfig()
-    return FaultSchedule(scenario.faults, times_s, plant, (cfg.pressure_min_pa, cfg.pressure_max_pa))
+    return FaultSchedule([s.faults for s in scenarios], times_s, plant, (cfg.pressure_min_pa, cfg.pressure_max_pa))
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -303,6 +303,16 @@ def _gather_state(act, ten_length, ten_velocity, qpos, qvel, act_rows, atm_pa, t
     out[0, 9] = qvel[dof_adr]
 
 
+def fault_state_slice(model: mujoco.MjModel) -> slice:
+    """Plugin instance 0's `plugin_state` slots: its runtime fault inputs [leak area a, supply change a,
+    leak area b, supply change b] (docs/pneumatic.md, "Extras, default off")."""
+    adr, n = int(model.plugin_stateadr[0]), int(model.plugin_statenum[0])
+    if n != 4:
+        raise RunError(f"{PLUGIN_NAME} instance 0 has {n} plugin_state slots: expected 4 fault inputs "
+                       f"(rebuild the plugin: `pip install -e .`)")
+    return slice(adr, adr + n)
+
+
 class MujocoPlant:
     """One `MjData` (B = 1) seen through the four operations the loop needs."""
 
@@ -336,6 +346,8 @@ class MujocoPlant:
         d = self.data
         self._act, self._ten_length, self._ten_velocity = d.act, d.ten_length, d.ten_velocity
         self._qpos_v, self._qvel_v, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self.fault_state = fault_state_slice(model)
+        self._fault_inputs = d.plugin_state[self.fault_state]
 
     def _driven_joint(self) -> int:
         """The load servo's joint if there is one, else the hinge/slide joint that moves the tendon most."""
@@ -388,6 +400,11 @@ class MujocoPlant:
         ctrl[self.chambers] = valve_command[0]
         if load_command is not None and self.load_actuator is not None:
             ctrl[self.load_actuator] = load_command[0]
+
+    def set_fault_inputs(self, inputs: np.ndarray) -> None:
+        """The plugin's runtime fault inputs (B, 2, 2): per chamber a, b its leak area to the atmosphere
+        (m²) and its supply pressure change (Pa), held until the next call (a reset clears them)."""
+        self._fault_inputs[:] = inputs[0].ravel()
 
     def advance(self, nstep: int) -> None:
         """N physics steps, leaving the position/velocity-dependent quantities at the new time.
@@ -595,7 +612,7 @@ def _fault_schedule(scenario: Scenario, times: np.ndarray, plant):
         return None
     from orthosim.sims.faults import make_schedule
 
-    return make_schedule(scenario, times, plant)
+    return make_schedule([scenario], times, plant)
 
 
 def desired_mean_pressures(params: PneumaticParams, force_n: float, stiffness_n_m: float,
@@ -873,27 +890,6 @@ def make_wearer(scenario: Scenario, times: np.ndarray, geometry: ArmGeometry, ba
     return angle, velocity, torque, freq, ctrl
 
 
-def make_estimator_and_suppressor(scenario: Scenario, params: PneumaticParams, batch_size: int = 1):
-    """The tremor estimator and the suppression strategy (with its torque canceller for the `torque`
-    strategies: `suppressor.canceller`, else None), on the controller's nominal `params`."""
-    from orthosim.control.suppression import Suppressor
-
-    _, estimation = _wearer_modules()
-    dt = scenario.control_dt_s
-    canceller = make_canceller(scenario, params, batch_size) if "torque" in scenario.strategy else None
-    try:
-        estimator = estimation.make_estimator(
-            scenario.estimator, dt, batch_size, **dict(scenario.estimator_options),
-            input_response=None if canceller is None else canceller.signal_response)
-    except (TypeError, ValueError) as exc:
-        raise ScenarioError("orthosis.estimator", message=f"orthosis.estimator: {exc}") from None
-    cancel, margin = (scenario.cancel, 0.0) if canceller is None else canceller.options.suppressor_gains()
-    suppressor = Suppressor(scenario.strategy, params, dt, batch_size, profile=scenario.profile,
-                            cancel=cancel, margin_pa=margin)
-    suppressor.canceller = canceller
-    return estimator, suppressor
-
-
 def make_canceller(scenario: Scenario, params: PneumaticParams, batch_size: int = 1):
     """The torque observer and canceller of a `torque` strategy, with the wrist model it starts from
     (`TorqueOptions`' prior until identified) and the position sensor's noise (σ and quantisation)."""
@@ -971,50 +967,22 @@ def run_tremor_loop(plant: ForearmPlant, controller, sensors, estimator, suppres
 
 
 def simulate_wearer(scenario: Scenario, model: mujoco.MjModel, *, controller=None, sensors=None,
-                    estimator=None, progress: Callable[[int, int], None] | None = None,
+                    progress: Callable[[int, int], None] | None = None,
                     poses: bool = False) -> Simulation:
-    """`simulate` for a model with a wearer (forearm_orthosis): the tremor loop (B = 1)."""
-    from orthosim.sims.reference import OnlineReferenceTable
+    """`simulate` for a model with a wearer (forearm_orthosis): the run of one member built by
+    `runs.build_run` (B = 1, one MjData), driven by the tremor loop. `controller` / `sensors` replace the
+    scenario's (stand-ins with the same methods)."""
+    from orthosim.sims.runs import build_run, member_plant
 
-    nstep = steps_per_tick(model, scenario.control_rate_hz)
-    plant = ForearmPlant(model)
-    params = PneumaticParams.from_model(model, 0)
-    nominal = nominal_params(scenario, params)  # what the controller believes
-    times = tick_times(scenario)
-    b = plant.batch_size
-    geometry = ArmGeometry.from_model(model, plant)  # the wearer's arm as it is
-    angle, velocity, torque, freq, ctrl = make_wearer(scenario, times, geometry, b)
-    vent = scenario.orthosis_mode == "off"
-    made_estimator, suppressor = make_estimator_and_suppressor(scenario, nominal, b)
-    estimator = estimator or made_estimator
-    if controller is None or sensors is None:
-        made_controller, made_sensors = make_controller_and_sensors(scenario, nominal, b)
-        controller = controller or made_controller
-        sensors = sensors or made_sensors
-    x0 = geometry.xp_from_wrist(angle[:1])
-    refs = OnlineReferenceTable(times, b, mean_force_n=0.0, mean_stiffness_n_m=suppressor.base_stiffness_n_m)
-    if vent:
-        gauge = np.zeros((1, 2))
-    else:
-        gauge = (desired_mean_pressures(nominal, 0.0, suppressor.base_stiffness_n_m, float(x0[0]))
-                 - params.supply.atm_pressure)[None, :]
-        controller.reset(b)
-        suppressor.reset(b)
-    estimator.reset(b)
-    qpos = model.qpos0.copy()
-    plant.reset(float(times[0]) if len(times) else 0.0, gauge, angle[:1].copy(), ctrl[0], qpos)
+    run = build_run([scenario], [member_plant(scenario, model)])
+    run.controller = controller or run.controller
+    run.sensors = sensors or run.sensors
     sampler = None
     if poses:
         from orthosim.sims.recording import PoseSampler
 
-        sampler = PoseSampler(model, control_rate_hz=scenario.control_rate_hz, n_ticks=len(times))
-    rec, (wrist_meas, est_x, est_f, est_a, torque_est) = run_tremor_loop(
-        plant, controller, sensors, estimator, suppressor, refs, ctrl, orthosis_geometry(scenario, geometry),
-        nstep, vent=vent, progress=progress, sampler=sampler, faults=_fault_schedule(scenario, times, plant),
-        delay_ticks=run_delay_ticks(scenario))
-    sim = Simulation(rec, refs, params, model, nstep, scenario, sampler)
-    sim.wearer = WearerRun(angle, velocity, torque, freq, ctrl, geometry, wrist_meas, est_x, est_f, est_a,
-                           torque_est, observer_summary(suppressor, vent))
+        sampler = PoseSampler(model, control_rate_hz=scenario.control_rate_hz, n_ticks=len(run.times))
+    (sim,) = run.simulate(progress, sampler)
     return sim
 
 

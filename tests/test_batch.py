@@ -140,3 +140,36 @@ def test_torque_members_equal_single_runs():
         _assert_same(simulation_traces(single), simulation_traces(sim))
         assert single.wearer.observer == sim.wearer.observer
         assert single.wearer.observer[0]["identified"]
+
+
+def test_members_with_their_own_faults_and_draws_equal_single_runs(monkeypatch):
+    """`[[faults]]` and `[uncertainty]` per member in one batch: each member runs on its draw's model
+    with its own faults (plant, sensor and valve kinds: per-simulation fault inputs, not the shared
+    model), and member i is the single run of its scenario. Members 0 and 3 are one draw on one model,
+    one with a supply drop and one without."""
+    from orthosim.sims import batch
+
+    sizes, real = [], batch.BatchForearmPlant
+
+    def counted(model, batch_size, nthread=0):
+        sizes.append(batch_size)
+        return real(model, batch_size, nthread)
+
+    monkeypatch.setattr(batch, "BatchForearmPlant", counted)
+    faults = ['faults=[{kind="supply_drop", start_s=0.3, end_s=0.6, pressure_pa=4e5}]',
+              'faults=[{kind="vented", chamber="b", start_s=0.2}, {kind="sensor_stuck", start_s=0.4, end_s=0.6}]',
+              'faults=[{kind="valve_stuck", start_s=0.3, end_s=0.5, command=-1.0}, '
+              '{kind="sensor_dropout", chamber="b", start_s=0.5}]',
+              "faults=[]"]
+    members = [load_scenario("tremor-severe", SHORT + ['world="realistic"', f"seed={seed}", fault])
+               for seed, fault in zip((1, 2, 3, 1), faults)]
+    sims = simulate_batch(members)
+    assert sizes == [4]  # one batch
+    assert sims[0].model is sims[3].model and sims[0].model is not sims[1].model
+    for s, sim in zip(members, sims):
+        _assert_same(simulation_traces(simulate(s)), simulation_traces(sim))
+    drop, plain = (simulation_traces(sims[i]) for i in (0, 3))
+    t = np.asarray(drop["time_s"])
+    pa_drop, pa_plain = np.asarray(drop["pressure_a_pa"]), np.asarray(plain["pressure_a_pa"])
+    np.testing.assert_array_equal(pa_drop[t <= 0.3], pa_plain[t <= 0.3])  # the same run until the drop
+    assert np.max(np.abs(pa_drop - pa_plain)[t > 0.3]) > 1e3  # Pa

@@ -59,14 +59,15 @@ def test_schedule_applies_each_kind_in_its_window_only():
         {"kind": "sensor_stuck", "start_s": 0.6, "end_s": 0.8, "chamber": "b"},
         {"kind": "valve_stuck", "start_s": 0.8, "end_s": 0.9, "chamber": "a", "command": -0.5},
     ], 1.0)
-    sched = FaultSchedule(faults, times, plant, (0.0, 6.895e5))
-    dyn = model.actuator_dynprm
+    sched = FaultSchedule([faults], times, plant, (0.0, 6.895e5))
+    inputs = plant.data.plugin_state.reshape(2, 2)  # per chamber: leak area, supply change
     seen = []
     for k in range(10):
         m = sched.measurement(k, _meas([3e5 + k, 2e5 + k]))
         out = sched.command(k, ControlOutput(np.array([[0.1, 0.2]]), np.zeros((1, 2)), np.zeros(1, bool)))
-        seen.append((dyn[plant.chambers, 1].copy(), dyn[plant.chambers, 2].copy(), m.pressure_pa[0].copy(),
+        seen.append((inputs[:, 0].copy(), inputs[:, 1].copy(), m.pressure_pa[0].copy(),
                      out.valve_command[0].copy()))
+    assert np.all(model.actuator_dynprm[:2, 1:3] == 0)  # nothing is written into the model
     leak = np.array([s[0] for s in seen])
     dps = np.array([s[1] for s in seen])
     p = np.array([s[2] for s in seen])
@@ -131,10 +132,26 @@ def test_each_fault_runs_finite_is_reported_and_tracking_recovers(kind, nominal)
     np.testing.assert_array_equal(tr["force_n"][before], nominal.traces["force_n"][before])
 
 
-def test_the_plant_fault_inputs_are_cleared_and_default_off():
-    s = fig4(FAULTS["vented"])
-    model = build_model(s)
-    assert np.all(model.actuator_dynprm[:2, 1:3] == 0)
+def test_plant_faults_are_per_simulation_data_never_written_into_the_model():
+    """A vent and a supply drop that last to the end of the run leave the model as compiled: the next run
+    on the same model is the run without faults, bit for bit."""
+    from orthosim.sims.api import simulation_traces
+    from orthosim.sims.loop import simulate, simulate_wearer
+
+    short = ["duration_s=0.3", "metrics.lock_on_s=0.1", "metrics.transient_s=0.1"]
+    plain = load_scenario("tremor-severe", short)
+    faulty = load_scenario("tremor-severe", short + [
+        'faults=[{kind="vented", start_s=0.1}, {kind="supply_drop", start_s=0.2, pressure_pa=3e5}]'])
+    model = build_model(plain)
+    compiled = {name: getattr(model, name).copy() for name in ("actuator_dynprm", "plugin_attr", "actuator_gainprm")}
+    hit = simulation_traces(simulate_wearer(faulty, model))
+    for name, value in compiled.items():
+        np.testing.assert_array_equal(getattr(model, name), value, err_msg=name)
+    again, fresh = simulation_traces(simulate_wearer(plain, model)), simulation_traces(simulate(plain))
+    for name in ("pressure_a_pa", "pressure_b_pa", "joint_angle_rad"):
+        np.testing.assert_array_equal(again[name], fresh[name], err_msg=name)
+    late = np.asarray(hit["time_s"]) >= 0.25
+    assert np.max(np.asarray(hit["pressure_a_pa"])[late]) < 1.05e5  # the vent acted in the faulty run
 
 
 def test_builtin_fault_scenarios_load():

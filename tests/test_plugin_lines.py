@@ -70,7 +70,7 @@ def test_steady_drop_follows_the_pipe_flow_law(length_m, diameter_m, leak_m2, re
     segments = 8
     model, data = line_model(length_m, diameter_m, segments, config={"act_integrator": "rosenbrock"},
                               xp_m=0.0, timestep=5e-4, integrator="implicitfast")
-    model.actuator_dynprm[0, 1] = leak_m2
+    data.plugin_state[0] = leak_m2  # chamber a's leak area (the plugin's fault inputs)
     data.ctrl[:] = [1.0, 0.0]
     mujoco.mj_step(model, data, nstep=4000)  # 2 s
     act = data.act[:3 + 2 * segments]

@@ -96,8 +96,9 @@ def test_random_states_cover_every_regime():
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_act_dot_with_the_fault_inputs_equals_the_reference(seed):
-    """dynprm[1] (leak area to the atmosphere) and dynprm[2] (supply pressure change) nonzero, including a
-    vented chamber, a supply at or below atmosphere, and negative/NaN areas (= no leak)."""
+    """The fault inputs in plugin_state (per chamber: leak area to the atmosphere, supply pressure change)
+    nonzero, including a vented chamber, a supply at or below atmosphere, and negative/NaN areas (= no
+    leak)."""
     model = bench_model(**RATE_MODE)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(100 + seed)
@@ -105,8 +106,7 @@ def test_act_dot_with_the_fault_inputs_equals_the_reference(seed):
     for act, xp, xp_dot, ctrl, params in _random_states(model, data, rng, 1500):
         leak = rng.choice([0.0, rng.uniform(0, 2e-6), 5e-5, -1e-6, np.nan], size=2, p=[0.2, 0.4, 0.2, 0.1, 0.1])
         dps = rng.choice([0.0, rng.uniform(-6e5, 1e5), -1e6], size=2, p=[0.2, 0.7, 0.1])
-        model.actuator_dynprm[:2, 1] = leak
-        model.actuator_dynprm[:2, 2] = dps
+        data.plugin_state[:] = np.stack([leak, dps], axis=1).ravel()  # [leak a, change a, leak b, change b]
         mujoco.mj_forward(model, data)
         ref = pn.act_dot(params, act, xp, xp_dot, ctrl, ctrlrange=tuple(model.actuator_ctrlrange[0]),
                          leak_area_m2=leak, supply_change_pa=dps)
@@ -122,24 +122,26 @@ def test_act_dot_with_the_fault_inputs_equals_the_reference(seed):
         np.testing.assert_allclose(got[:, 1], ref[:, 1], rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(got[:, 2], ref[:, 2], rtol=1e-10, atol=1e-22)
         n += 1
-    model.actuator_dynprm[:2, 1:3] = 0
     assert n == 1500
 
 
 def test_fault_inputs_at_zero_change_nothing_and_a_vent_drains_the_chamber():
     model = bench_model(**RATE_MODE)
     data = mujoco.MjData(model)
-    assert np.all(model.actuator_dynprm[:2, 1:3] == 0)  # MJCF default: dynprm = 1 0 0 …; slot 0 unused
+    assert model.plugin_statenum[0] == 4 and np.all(data.plugin_state == 0)  # no fault after mj_makeData
     data.act[:] = [3e5, 0.0, 0.0, 2e5, 0.5, 0.0]
     mujoco.mj_forward(model, data)
     before = data.act_dot.copy()
-    model.actuator_dynprm[0, 1] = 1e-5  # chamber a vented
-    model.actuator_dynprm[1, 2] = -2e5  # chamber b's supply 2 bar lower
+    data.plugin_state[0] = 1e-5  # chamber a vented
+    data.plugin_state[3] = -2e5  # chamber b's supply 2 bar lower
     mujoco.mj_forward(model, data)
     assert data.act_dot[0] < before[0] - 1e6  # chamber a loses pressure fast
     assert 0 < data.act_dot[3] < before[3]  # chamber b fills more slowly
     assert data.act_dot[5] < before[5]
     np.testing.assert_array_equal(data.act_dot[[1, 2, 4]], before[[1, 2, 4]])
-    model.actuator_dynprm[:2, 1:3] = 0
+    data.plugin_state[:] = 0
     mujoco.mj_forward(model, data)
     np.testing.assert_array_equal(data.act_dot, before)
+    data.plugin_state[:] = 1e-5
+    mujoco.mj_resetData(model, data)  # a reset clears the faults
+    assert np.all(data.plugin_state == 0)

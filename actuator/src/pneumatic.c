@@ -11,8 +11,10 @@
  * of the line (k = 0 at the valve):
  *   act[3 + 2k] gauge pressure of segment k's volume (Pa)
  *   act[4 + 2k] mass flow from segment k towards the chamber (kg/s)
- * All time-varying state lives in act; plugin_data holds only the validated configuration and
- * constants derived from it and from the model, so it can be shared between simulations. It is built
+ * All time-varying state lives in act; the instance's plugin_state holds its runtime fault inputs
+ * (FAULT_INPUTS, per simulation, zero after a reset); plugin_data holds only the validated
+ * configuration and constants derived from it and from the model, so it can be shared between
+ * simulations. It is built
  * from the model the data was made with, and rebuilt from another model the data is stepped with (e.g.
  * one model per simulation of a mujoco.batch.Batch, set_models) on that model's first call.
  * SI units throughout.
@@ -138,6 +140,7 @@ typedef struct {
 
   /* derived from the model */
   int actuator[2];                               /* actuator ids of chambers a and b */
+  int state_adr;                                 /* the instance's first plugin_state slot */
   int tendon;                                    /* tendon id */
   double range_centre_m;                         /* (range0 + range1) / 2 */
   const mjModel* model;                          /* the model all of the above was read from */
@@ -832,6 +835,7 @@ static void precompute(Pneumatic* c) {
  * range width = stroke */
 static int check_model(const mjModel* m, int instance, Pneumatic* c) {
   const char* name = instance_name(m, instance);
+  c->state_adr = m->plugin_stateadr[instance];
   int n = 0;
   for (int i = 0; i < m->nu; i++) {
     if (m->actuator_plugin[i] == instance) {
@@ -918,10 +922,15 @@ static int check_model(const mjModel* m, int instance, Pneumatic* c) {
 /* ---------------------------------------------------------------------------------------------- */
 /* callbacks                                                                                        */
 
+/* the runtime fault inputs, docs/pneumatic.md "Extras, default off": plugin_state[2j] = leak area of
+ * chamber j (0 = a, 1 = b) to the atmosphere (m^2; <= 0 or NaN: none), plugin_state[2j + 1] = change of
+ * chamber j's supply pressure (Pa; the supply port stays at or above atmosphere) */
+#define FAULT_INPUTS 4
+
 static int pneumatic_nstate(const mjModel* m, int instance) {
   (void)m;
   (void)instance;
-  return 0;
+  return FAULT_INPUTS;
 }
 
 static int pneumatic_init(const mjModel* m, mjData* d, int instance) {
@@ -966,27 +975,28 @@ static void pneumatic_destroy(mjData* d, int instance) {
 static void pneumatic_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data,
                             int instance) {
   (void)m;
-  (void)plugin_state;
   (void)plugin_data;
-  (void)instance;   /* no plugin state: everything time-varying is in act */
+  (void)instance;
+  for (int k = 0; k < FAULT_INPUTS; k++) {
+    plugin_state[k] = 0;                         /* no fault */
+  }
 }
 
-/* chamber j's inputs: its clipped valve command and the runtime fault inputs, docs/pneumatic.md "Extras,
- * default off": dynprm[1] = leak area to the atmosphere (m^2; <= 0 or NaN: none), dynprm[2] = change of
- * this chamber's supply pressure (Pa; the supply port stays at or above atmosphere) */
-static ChamberInput chamber_input(const Pneumatic* c, const mjModel* m, const mjData* d, int actuator) {
+/* chamber j's inputs: its clipped valve command and its runtime fault inputs (FAULT_INPUTS) */
+static ChamberInput chamber_input(const Pneumatic* c, const mjModel* m, const mjData* d, int j) {
   ChamberInput in;
+  int actuator = c->actuator[j];
   double u = d->ctrl[actuator];
   if (m->actuator_ctrllimited[actuator]) {
     u = min_b(max_b(u, m->actuator_ctrlrange[2 * actuator]), m->actuator_ctrlrange[2 * actuator + 1]);
   }
   in.u = min_b(max_b(u, -1.0), 1.0);                                  /* eq. 12 input */
-  const mjtNum* fault = m->actuator_dynprm + mjNDYN * actuator;
-  in.leak_m2 = fault[1] > 0 ? fault[1] : 0;
-  if (fault[2] == 0) {
+  const mjtNum* fault = d->plugin_state + c->state_adr + 2 * j;
+  in.leak_m2 = fault[0] > 0 ? fault[0] : 0;
+  if (fault[1] == 0) {
     in.supply = c->supply;
   } else {
-    in.supply.pa = c->supply_pressure_pa + fault[2];
+    in.supply.pa = c->supply_pressure_pa + fault[1];
     if (!(in.supply.pa > c->atm_pressure_pa)) {
       in.supply.pa = c->atm_pressure_pa;
     }
@@ -1007,7 +1017,7 @@ static void own_step(const Pneumatic* c, const mjModel* m, mjData* d, double xp_
   int busy[2];
   for (int j = 0; j < 2; j++) {
     int i = c->actuator[j];
-    run[j].st = (ChamberStep){chamber_input(c, m, d, i), j, xp_m, xp_dot_m_s, NAN, 0, NAN, {0, 0},
+    run[j].st = (ChamberStep){chamber_input(c, m, d, j), j, xp_m, xp_dot_m_s, NAN, 0, NAN, {0, 0},
                               &decay};
     run[j].y = d->act + m->actuator_actadr[i];
     run[j].next = 0;
@@ -1040,7 +1050,7 @@ static void pneumatic_act_dot(const mjModel* m, mjData* d, int instance) {
     int i = c->actuator[j];
     double* act = d->act + m->actuator_actadr[i];
     double* act_dot = d->act_dot + m->actuator_actadr[i];
-    ChamberInput in = chamber_input(c, m, d, i);
+    ChamberInput in = chamber_input(c, m, d, j);
     double x[MAX_LINE_STATES], fx[MAX_LINE_STATES];
     double z = act[1];
     Volume v = chamber_volume(c, j, xp_m, xp_dot_m_s);
