@@ -60,6 +60,21 @@ def test_objective_is_made_of_orthosim_run_metrics():
     assert tune_mod.objective([dict(failed, stable=False)], w, 100.0, 5.0) == pytest.approx(expected + 100.0)
 
 
+def test_a_fault_scenario_is_tuned_with_its_fault():
+    """`orthosim tune fault-supply-drop` evaluates every candidate with the supply drop: the metrics of
+    the tuning runs (one batch) are `orthosim run`'s of the scenario with its fault, not of the fault-free
+    run (against the lower supply the valves open further: more air is drawn)."""
+    fault = SHORT + ["orthosis.torque.gain=0.9"]
+    ov = fault + ['faults=[{kind="supply_drop", start_s=0.4, end_s=0.8, pressure_pa=4e5}]']
+    got, = tune_mod.evaluate_members([("fault-supply-drop", ov)])
+    ref = run_scenario(load_scenario("fault-supply-drop", ov), rrd=False).metrics
+    free = run_scenario(load_scenario("fault-supply-drop", fault + ["faults=[]"]), rrd=False).metrics
+    for key in tune_mod.WEIGHTABLE:
+        if ref.get(key) is not None:
+            assert got[key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), key
+    assert got["air_mean_slpm"] > 1.1 * free["air_mean_slpm"]
+
+
 def test_tune_writes_outputs_and_best_toml_round_trips(tmp_path, capsys):
     out = tmp_path / "out"
     rc = _cli(["tremor-severe", "tremor-voluntary", "--budget", "5", "--out", str(out),
