@@ -99,8 +99,8 @@ def valve_mass_flow(params: PneumaticParams, p_chamber_pa, z):
 
 def chamber_mass_flow(params: PneumaticParams, p_chamber_pa, z, leak_area_m2=0.0, supply_change_pa=0.0):
     """(ṁ into the chamber, ṁ drawn from the supply) in kg/s with the plugin's runtime fault inputs
-    (actuator_dynprm[1] = leak area to the atmosphere, m²; dynprm[2] = supply pressure change, Pa;
-    docs/pneumatic.md "Extras, default off"). With both 0 it equals `valve_mass_flow`."""
+    (the instance's plugin_state: per chamber the leak area to the atmosphere, m², and the supply
+    pressure change, Pa; docs/pneumatic.md "Extras, default off"). With both 0 it equals `valve_mass_flow`."""
     c = _constants(params)
     return _k.broadcast_call(_k.chamber_mass_flow_loop, (c.supply, c.coeffs, c.flow), 2, p_chamber_pa, z,
                              leak_area_m2, supply_change_pa)
@@ -160,7 +160,7 @@ def act_dot(params: PneumaticParams, act, xp_m, xp_dot_m_s, ctrl, ctrlrange=(-1.
 
     act[..., c, :] = [gauge pressure (Pa), spool z, supply air drawn (kg)] of chamber c (0 = a, 1 = b);
     xp, ẋp (...,) are the piston position and velocity; ctrl the raw valve commands. `leak_area_m2` and
-    `supply_change_pa` (..., 2) are the runtime fault inputs, the actuators' dynprm[1] and dynprm[2]
+    `supply_change_pa` (..., 2) are the runtime fault inputs, the instance's plugin_state
     (`chamber_mass_flow`).
     """
     act = np.asarray(act, dtype=float)

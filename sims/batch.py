@@ -5,17 +5,19 @@ advance, plus `unstable`) over a `mujoco.batch.Batch`, so `loop.run_tremor_loop`
 the same sensors, estimator, suppression strategy and controller code as a single run, on arrays with
 a leading batch axis B. The physics of each tick runs on the batch's threads with the GIL released.
 
-Per member: the seed (sensor noise: `default_rng(seed)` per member as a single run's `SensorSuite`;
-tremor: `wearer.member_rng(seed, 0)` as a single run), the tremor and voluntary tables, the stiffness
-profile and the cancellation gains (per-member arrays inside `Suppressor`). Shared by the batch (one
-model, one rate, one controller and estimator): see `SHARED_FIELDS`.
+The run itself is built by `runs.build_run`, the single run's set-up: per member the seed (sensor
+noise `default_rng(seed)`, `MemberSeededSensors`; tremor `wearer.member_rng(seed, 0)`), the tremor and
+voluntary tables, the stiffness profile and the cancellation gains (per-member arrays inside
+`Suppressor`), the `[uncertainty]` draw (its own compiled model) and the `[[faults]]` (per-simulation
+fault inputs, `set_fault_inputs`). Shared by the batch (one model layout, one rate, one controller and
+estimator): see `SHARED_FIELDS`.
 
 Exactness: `Batch.step(nstep, stage=mjSTAGE_VEL)` leaves tendon lengths and velocities at the new state,
 as the single plant's `mj_step` + `mj_fwdPosition` + `mj_fwdVelocity`; the batch is bit-identical to a
 loop over MjData (DESIGN.md), and the Python side is elementwise over B, so member i reproduces the
 single run of its scenario (tests/test_batch.py holds this to 1e-12).
 
-    sims, = simulate_batch([scenario] * 16)              # list of loop.Simulation, one per member
+    sims = simulate_batch([scenario] * 16)              # list of loop.Simulation, one per member
     results = run_batch(scenarios)                      # [(Traces, metrics dict)] as `orthosim run`
 """
 

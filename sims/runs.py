@@ -13,7 +13,7 @@ config scaled by the draw (`uncertainty.sensor_config`), the tremor and voluntar
 profile and cancellation gains, and the `[[faults]]` (`faults.FaultSchedule`, per-simulation fault inputs
 in the plugin's state, never written into the model). Shared by the members of one run (one loop): the
 model layout and rate, the controller and estimator types, the nominal model, the orthosis geometry,
-the delay and the sensors but for their offsets and drifts (`Run.loop_key`); `batch.simulate_batch`
+the delay and the sensors but for their offsets and drifts (`loop_key`); `batch.simulate_batch`
 splits members that differ there into runs of their own.
 """
 
