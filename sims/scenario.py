@@ -244,9 +244,16 @@ class Scenario:
         return path
 
     def with_duration(self, duration_s: float) -> "Scenario":
-        """A copy with another duration (validated like the file's `duration_s`)."""
+        """A copy with another duration (validated like the file's `duration_s`; every fault must start
+        inside it, and a fault that would outlast it ends with the run)."""
         _positive_time("duration_s", duration_s)
-        return dataclasses.replace(self, duration_s=float(duration_s))
+        duration_s = float(duration_s)
+        for i, f in enumerate(self.faults):
+            if not f.start_s < duration_s:
+                raise ScenarioError("duration_s", duration_s, f"a duration beyond faults[{i}].start_s = "
+                                    f"{f.start_s:g} s (or other faults: --set 'faults=[...]')")
+        faults = tuple(dataclasses.replace(f, end_s=min(f.end_s, duration_s)) for f in self.faults)
+        return dataclasses.replace(self, duration_s=duration_s, faults=faults)
 
     def orthosis_off(self) -> "Scenario":
         """The automatic baseline of a tremor run (`baseline = "auto"`), for `orthosim run` and the batched

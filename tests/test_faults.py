@@ -161,3 +161,14 @@ def test_builtin_fault_scenarios_load():
     for n in names:
         s = load_scenario(n)
         assert s.has_wearer and len(s.faults) == 1 and s.faults[0].start_s == 4.0 and s.faults[0].end_s == 5.0
+
+
+def test_a_duration_that_ends_before_a_fault_exits_2_naming_it(tmp_path, capsys):
+    from orthosim.sims.cli import main
+
+    assert main(["run", "fault-supply-drop", "--duration", "3", "--no-rrd", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "duration_s = 3.0: expected a duration beyond faults[0].start_s = 4 s" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+    (f,) = load_scenario("fault-supply-drop").with_duration(4.5).faults
+    assert (f.start_s, f.end_s) == (4.0, 4.5)  # a fault that would outlast the run ends with it

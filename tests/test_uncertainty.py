@@ -349,3 +349,29 @@ def test_the_realistic_world_draws_its_set_under_the_files_own_keys():
     m = run_scenario(s, rrd=False).metrics
     assert m["stable"] and m["scenario_config"]["world"] == "realistic"
     assert m["uncertainty"]["seed"] == s.seed and "wearer" in m["uncertainty"]
+
+
+def test_montecarlo_of_a_fault_scenario_batches_its_draws_with_the_fault(monkeypatch):
+    """`orthosim montecarlo fault-supply-drop`: the draws run as one batch, each with the supply drop, and
+    each row is `orthosim run` of the same draw (which has the fault)."""
+    from orthosim.sims import batch
+    from orthosim.sims.montecarlo import METRICS, draw_scenario, run_montecarlo
+
+    sizes, real = [], batch.BatchForearmPlant
+
+    def counted(model, batch_size, nthread=0):
+        sizes.append(batch_size)
+        return real(model, batch_size, nthread)
+
+    monkeypatch.setattr(batch, "BatchForearmPlant", counted)
+    short = ['world="realistic"', "duration_s=0.8", "metrics.lock_on_s=0.2", "metrics.transient_s=0.2"]
+    s = scenario(*short, 'faults=[{kind="supply_drop", start_s=0.3, end_s=0.7, pressure_pa=4e5}]',
+                 name="fault-supply-drop")
+    rows, summary = run_montecarlo(s, 2, jobs=1)
+    assert sizes == [2, 2] and summary["failures"] == 0  # the baselines and the runs: one batch each
+    free = run_scenario(draw_scenario(scenario(*short, "faults=[]", name="fault-supply-drop"), 0), rrd=False).metrics
+    for i, row in enumerate(rows):
+        single = run_scenario(draw_scenario(s, i), rrd=False).metrics
+        for key in METRICS:
+            assert row.get(key) == single.get(key), key
+    assert rows[0]["air_mean_slpm"] != free["air_mean_slpm"]
