@@ -438,11 +438,18 @@ def _toml_value(v: Any) -> str:
         return json.dumps(v, ensure_ascii=False)
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(i) for i in v) + "]"
+    if isinstance(v, dict):  # an inline table: an entry of an array of tables, e.g. [[faults]]
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {v!r} as TOML")
 
 
+def _toml_key(key: str) -> str:
+    """A bare key, or a quoted one when it has other characters than letters, digits, _ and -."""
+    return key if key.replace("_", "").replace("-", "").isalnum() else json.dumps(key)
+
+
 def dump_toml(data: dict[str, Any], header: str = "") -> str:
-    """A TOML document of nested tables of numbers, strings, booleans and lists."""
+    """A TOML document of nested tables of numbers, strings, booleans, lists and inline tables."""
     lines = [header.rstrip()] if header else []
 
     def table(d: dict, prefix: tuple[str, ...]) -> None:
@@ -450,8 +457,7 @@ def dump_toml(data: dict[str, Any], header: str = "") -> str:
         subs = {k: v for k, v in d.items() if isinstance(v, dict)}
         if prefix and (scalars or not subs):
             lines.append("")
-            lines.append("[" + ".".join(json.dumps(p) if not p.replace("_", "").replace("-", "").isalnum()
-                                        else p for p in prefix) + "]")
+            lines.append("[" + ".".join(_toml_key(p) for p in prefix) + "]")
         for k, v in scalars.items():
             lines.append(f"{k} = {_toml_value(v)}")
         for k, v in subs.items():

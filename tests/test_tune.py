@@ -75,6 +75,16 @@ def test_a_fault_scenario_is_tuned_with_its_fault():
     assert got["air_mean_slpm"] > 1.1 * free["air_mean_slpm"]
 
 
+def test_best_toml_of_a_fault_scenario_keeps_its_faults(tmp_path):
+    """best.toml is the scenario file with the tuned keys: its `[[faults]]` are written too."""
+    ov = ["orthosis.cancel.damping_n_s_per_m=300.0"]
+    path = tmp_path / "best.toml"
+    path.write_text(tune_mod.scenario_file("fault-vented", ov, "tuned"))
+    tuned, given = load_scenario(path), load_scenario("fault-vented", ov)
+    assert tuned.faults == given.faults and tuned.faults[0].kind == "vented"
+    assert tuned.cancel == given.cancel
+
+
 def test_tune_writes_outputs_and_best_toml_round_trips(tmp_path, capsys):
     out = tmp_path / "out"
     rc = _cli(["tremor-severe", "tremor-voluntary", "--budget", "5", "--out", str(out),
