@@ -87,6 +87,12 @@ class TorqueOptions:
     wrist_inertia_kg_m2: float = 3.0e-3
     wrist_damping_nm_s_rad: float = 0.06
     wrist_stiffness_nm_rad: float = 3.0
+    # the soft interface (tissue and straps) between the piston and the bones before identification, as a
+    # rotational stiffness and damping at the wrist (0: rigid cuffs; docs/tremor.md)
+    interface_stiffness_nm_rad: float = 0.0
+    interface_damping_nm_s_rad: float = 0.0
+    interface_uncertainty: float = 0.1  # relative error of the interface's deformation model (measurement noise)
+    max_interface_ratio: float = 0.1  # no cancellation where |Ẑ/K̂| at f̂ exceeds this (a softer interface)
     # identification of the wrist by a calibration probe (`orthosim.control.wrist_identification`)
     identify: bool = True
     identify_start_s: float = IdentificationOptions.start_s
@@ -108,7 +114,9 @@ class TorqueOptions:
                             nonnegative=("harmonic_noise_per_sqrt_s", "harmonic_noise_floor_nm", "harmonic_rate_noise",
                                          "bias_noise_nm", "velocity_noise_rad_s", "learning_rate", "gain",
                                          "command_lowpass_hz", "command_highpass_hz", "stiffness_n_per_mm",
-                                         "pressure_margin_pa", "wrist_damping_nm_s_rad", "wrist_stiffness_nm_rad"),
+                                         "pressure_margin_pa", "wrist_damping_nm_s_rad", "wrist_stiffness_nm_rad",
+                                         "interface_stiffness_nm_rad", "interface_damping_nm_s_rad", "interface_uncertainty",
+                                         "max_interface_ratio"),
                             integers=(("harmonics", 1, _MAX_HARMONICS),))
         if not self.min_frequency_hz < self.max_frequency_hz:
             raise ValueError(f"orthosis.torque option 'max_frequency_hz' = {self.max_frequency_hz!r}: expected a "
@@ -193,17 +201,29 @@ _CONSTANTS = ("area_a_m2", "area_b_m2", "atm_pa", "position_var_m2", "dt_s", "ga
 
 
 @_k.jit
-def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, qz, hpz, s, p, row0, tau, tau_h,
-             theta_h, signal):
+def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, soft, soft_z, qz, hpz, s, p, row0, tau,
+             tau_h, theta_h, probe_h, signal):
     """First half of a tick for B members (module docstring, 1 and the measurement update of 2).
-    phi_q (2, 2), gam_q (2,): Q discretised; out_q (B, 3): dQ's θ path output C·x + D·θ as (C0, C1, D).
-    Writes tau (B,) the measured orthosis torque, tau_h (B,) and theta_h (B,) it and θ high-passed."""
+    phi_q (2, 2), gam_q (2,): Q discretised; out_q (B, 3): dQ's θ path output C·x + D·θ as (C0, C1, D);
+    soft (B, 4): the soft interface's deformation filter (a, b0, b1) and its error's variance per m² of
+    moment arm, soft_z (B, 2) the filter's state (δ, previous τo). Writes tau (B,) the measured orthosis torque, tau_h (B,) and theta_h (B,) it and the bones'
+    angle θ = θp − δ high-passed, probe_h (B, 2) the piston's angle and the orthosis's torque high-passed
+    (what the identification sees)."""
     aa, ab, patm, position_var = c[0], c[1], c[2], c[3]
     n = s.shape[1]
     for b in range(theta.shape[0]):
         tq = arm[b] * ((pressure[b, 0] - patm) * aa - (pressure[b, 1] - patm) * ab)  # r·F, eq. 5
+        probe_h[b, 0] = _biquad(hpc, hpz, 2, b, theta[b], first)
+        probe_h[b, 1] = _biquad(hpc, hpz, 3, b, tq, first)
         tau[b] = tq
-        th = theta[b]
+        # through a soft interface (docs/tremor.md) the bones are at θ = θp − δ, δ = τo/(k_t + c_t s) the
+        # tissue's deformation (exact for τo linear over the tick; 0 with rigid cuffs)
+        if first:
+            soft_z[b, 0] = (soft[b, 1] + soft[b, 2]) * tq / (1.0 - soft[b, 0])  # at rest
+            soft_z[b, 1] = tq
+        soft_z[b, 0] = soft[b, 0] * soft_z[b, 0] + soft[b, 1] * tq + soft[b, 2] * soft_z[b, 1]
+        soft_z[b, 1] = tq
+        th = theta[b] - soft_z[b, 0]
         if first:
             qz[b, 0], qz[b, 1], qz[b, 2], qz[b, 3] = th, 0.0, tq, 0.0
         # dQ = Q·(Ẑθ − τo): the θ path's output, minus the τ path's low-passed state
@@ -216,7 +236,8 @@ def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, qz, hpz, 
         yh = _biquad(hpc, hpz, 0, b, th, first)
         theta_h[b] = yh
         tau_h[b] = _biquad(hpc, hpz, 1, b, tq, first)
-        sden = p[b, 0, 0] + position_var / np.maximum(arm[b] * arm[b], 1e-8)  # σθ = σx / r
+        # σθ = σx / r, and through a soft interface the deformation model's error (soft[b, 3]·r², rad²)
+        sden = p[b, 0, 0] + position_var / np.maximum(arm[b] * arm[b], 1e-8) + soft[b, 3] * arm[b] * arm[b]
         innov = yh - s[b, 0]
         for j in range(n):
             row0[j] = p[b, 0, j]
@@ -354,6 +375,7 @@ class TorqueCanceller:
         self.options = o = options
         self.dt_s = float(dt_s)
         self.prior = wrist
+        self.prior_interface = (o.interface_stiffness_nm_rad, o.interface_damping_nm_s_rad)
         cyl, sup = params.cylinder, params.supply
         consts = {"area_a_m2": cyl.area_a_m2, "area_b_m2": cyl.area_b_m2, "atm_pa": sup.atm_pressure,
                   "position_var_m2": max(position_noise_m, 1e-8) ** 2, "dt_s": self.dt_s, "gain": o.gain,
@@ -390,20 +412,40 @@ class TorqueCanceller:
             self._phi_m[m], self._gam_m[m] = _zoh(np.array([[0.0, 1.0], [-k / i, -c / i]]),
                                                   np.array([0.0, 1.0 / i]), self.dt_s)
 
+    def set_interface(self, stiffness_nm_rad, damping_nm_s_rad) -> None:
+        """Use this soft interface (each a float or (B,); stiffness 0: rigid cuffs) from the next tick on:
+        the bones' angle θ = θp − τo/(k_t + c_t s); the deformation's state is kept."""
+        b = self.batch_size
+        k, c = (np.broadcast_to(np.asarray(v, dtype=float), (b,)) for v in (stiffness_nm_rad, damping_nm_s_rad))
+        self.interface = np.stack([k, c], axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            compliance = np.where(k > 0, 1.0 / k, 0.0)
+            ratio = np.where(k > 0, c / k, 0.0) / self.dt_s  # the time constant c_t/k_t in ticks
+            a = np.exp(-1.0 / ratio)  # (0 without damping)
+            b0 = np.where(ratio > 0, 1.0 - ratio * (1.0 - a), 1.0)  # first-order hold on τo
+        self._soft[:, 0], self._soft[:, 1], self._soft[:, 2] = a, compliance * b0, compliance * (1.0 - a - b0)
+        # the measurement's noise grows by the deformation model's error, `interface_uncertainty` of the
+        # deformation under the largest force: (u·r·F_max/k_t)²
+        self._soft[:, 3] = (self.options.interface_uncertainty * self.options.max_force_n * compliance) ** 2
+
     def reset(self, batch_size: int) -> None:
         b, n = batch_size, self.n_states
         self.batch_size = b
         w = self.prior
         self.set_wrist(w.inertia_kg_m2, w.damping_nm_s_rad, w.stiffness_nm_rad)
+        self._soft = np.zeros((b, 4))
+        self._soft_z = np.zeros((b, 2))
+        self.set_interface(*self.prior_interface)
         if self.identifier is not None:
             self.identifier.reset(b)
         self._qz = np.zeros((b, 4))
         self._cmd_z = np.zeros((b, len(self._cmd_sos), 2))
-        self._hpz = np.zeros((b, 2, 2))
+        self._hpz = np.zeros((b, 4, 2))
         self._s = np.zeros((b, n))
         p0 = np.zeros((n, n))
         p0[0, 0], p0[1, 1], p0[2, 2] = 1e-6, 1e-2, 0.1
         p0[_H0:, _H0:] = np.eye(n - _H0) * 0.1
+        self._p0 = p0
         self._p = np.repeat(p0[None], b, axis=0)
         self._a_hat = np.zeros((b, self.options.harmonics, 2))
         self._a_hat[:, :, 0] = 1.0
@@ -413,6 +455,7 @@ class TorqueCanceller:
         self._tau = np.zeros(b)
         self._tau_h = np.zeros(b)
         self._theta_h = np.zeros(b)
+        self._probe_h = np.zeros((b, 2))
         self._first = True
         self._shapes = ((b, 2), (b,), (b,))
         self._arm = np.ones(b)
@@ -428,16 +471,23 @@ class TorqueCanceller:
                                              ("pressure_pa", "wrist_rad", "arm_m"))
         signal = np.empty(self.batch_size)
         _observe(self._consts, self._phi_q, self._gam_q, self._out_q, self._hp, self._first, pressure, theta, arm,
-                 self._qz, self._hpz, self._s, self._p, self._row0, self._tau, self._tau_h, self._theta_h, signal)
+                 self._soft, self._soft_z, self._qz, self._hpz, self._s, self._p, self._row0,
+                 self._tau, self._tau_h, self._theta_h, self._probe_h, signal)
         self._first = False
         self._arm, self._time_s = arm, time_s
         ident = self.identifier
         if ident is not None:
             # high-passed: less of a voluntary movement
-            new = ident.observe(time_s, self._theta_h, self._tau_h, self._harmonic_motion_rad)
+            new = ident.observe(time_s, self._probe_h[:, 0], self._probe_h[:, 1], self._harmonic_motion_rad)
             if new is not None and new.any():  # the members whose fit was accepted now
                 w = np.where(new[:, None], ident.result, self.wrist)
                 self.set_wrist(w[:, 0], w[:, 1], w[:, 2])
+                t = np.where(new[:, None], ident.interface[:, :2], self.interface)
+                # the harmonic states estimated through another interface model are not the tremor's:
+                # they restart on the new one
+                restart = np.any(t != self.interface, axis=1)
+                self._s[restart] = 0.0
+                self.set_interface(t[:, 0], t[:, 1])
         return signal
 
     def _harmonic_motion_rad(self) -> np.ndarray:
@@ -458,7 +508,9 @@ class TorqueCanceller:
         probe = _k.as_batch(probe, (self.batch_size,), "probe")
         # no cancellation during the first window; then on the identified wrist, or on the prior while a
         # member probes again
-        cancel = self._cancel_always if ident is None else ident.first_done
+        cancel = self._cancel_always if ident is None else ident.first_done & ~ident.too_soft
+        if self.interface[:, 0].any():  # not through an interface too soft to cancel through (docs/tremor.md)
+            cancel = cancel & (self.interface_ratio(f) <= self.options.max_interface_ratio)
         force = np.empty(self.batch_size)
         tremor = np.empty(self.batch_size)
         amplitude = np.empty(self.batch_size)
@@ -467,6 +519,14 @@ class TorqueCanceller:
                  amplitude)
         self.tremor_nm, self.amplitude_nm = tremor, amplitude
         return force
+
+    def interface_ratio(self, frequency_hz) -> np.ndarray:
+        """(B,) |Ẑ/K̂| at `frequency_hz` (f̂ where it is > 0, else the initial frequency): how much the
+        cancellation's residual exceeds the interface model's relative error (0 with rigid cuffs)."""
+        f = np.where(np.asarray(frequency_hz) > 0, frequency_hz, self.options.initial_frequency_hz)
+        z = WristModel(self.wrist[:, 0], self.wrist[:, 1], self.wrist[:, 2]).impedance(f)
+        k = self.interface[:, 0] + 2j * np.pi * f * self.interface[:, 1]
+        return np.where(self.interface[:, 0] > 0, np.abs(z) / np.where(self.interface[:, 0] > 0, np.abs(k), 1.0), 0.0)
 
     def motion_amplitude_rad(self, frequency_hz, amplitude_nm):
         """The wrist tremor amplitude (rad) that a torque amplitude would cause without the orthosis,
@@ -483,12 +543,20 @@ class TorqueCanceller:
                "wrist_damping_nm_s_rad": float(self.wrist[member, 1]),
                "wrist_stiffness_nm_rad": float(self.wrist[member, 2]),
                "identified": bool(ident is not None and ident.accepted[member])}
+        if self.interface[member, 0] > 0:  # a soft interface (identified or the prior)
+            out["interface_stiffness_nm_rad"] = float(self.interface[member, 0])
+            out["interface_damping_nm_s_rad"] = float(self.interface[member, 1])
+            ratio = float(self.interface_ratio(self._frequency_hz)[member])
+            out["interface_ratio"] = ratio  # |Ẑ/K̂| at the last f̂
+            out["cancelling"] = ratio <= self.options.max_interface_ratio
         if ident is not None and ident.attempts[member]:
             out["identification_attempts"] = int(ident.attempts[member])
             out["identification_residual"] = float(ident.residual[member])
             out["probe_frequencies_hz"] = [float(f) for f in ident.frequency_hz[member]]
             out["probe_impedance_nm_rad"] = [[float(z.real), float(z.imag)] for z in ident.impedance[member]]
             out["probe_used"] = [bool(u) for u in ident.used[member]]
+            if ident.too_soft[member]:
+                out["cancelling"] = False  # the probe saw a cuff on soft tissue, not the wrist
         a = self.actuator_response[member]
         out["actuator_gain"] = [float(abs(v)) for v in a]
         out["actuator_phase_deg"] = [float(np.degrees(np.angle(v))) for v in a]

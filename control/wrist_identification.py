@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.optimize
 
 from orthosim.control.options import check_option_fields
 
@@ -91,6 +92,43 @@ def fit_impedance(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray | Non
         out[b, :3] = np.linalg.lstsq(a, y, rcond=None)[0]
         out[b, 3] = math.sqrt(np.sum((a @ out[b, :3] - y) ** 2) / len(wb))
     return out[:, 0], out[:, 1], out[:, 2], out[:, 3]
+
+
+def series_impedance(params, frequency_hz):
+    """The impedance at the piston of a wrist Z = I s² + c s + k behind a soft interface K = k_t + c_t s with
+    an inertia M on the piston's side: M s² + Z·K/(Z + K). `params` (..., 6) = (I, c, k, k_t, c_t, M)."""
+    p = np.asarray(params, dtype=float)
+    s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
+    z = p[..., 0, None] * s * s + p[..., 1, None] * s + p[..., 2, None]
+    k = p[..., 3, None] + p[..., 4, None] * s
+    return p[..., 5, None] * s * s + z * k / (z + k)
+
+
+def fit_series(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray, prior) -> np.ndarray:
+    """(B, 7): per member (I, c, k, k_t, c_t, M, residual) of `series_impedance` fitted to the complex z
+    (B, P) at frequency_hz (B, P) over the probes where `use` (B, P), by least squares on the relative
+    errors (scipy's trust-region reflective, the parameters positive); residual as in `fit_impedance`
+    (inf with fewer than 4 probes: six parameters). `prior` (I, c, k) starts the wrist; the interface
+    starts from the lowest probe's |z| (a soft interface takes most of the static compliance)."""
+    out = np.full((z.shape[0], 7), np.nan)
+    out[:, 6] = np.inf
+    for b in range(z.shape[0]):
+        fb, zb = np.asarray(frequency_hz[b], dtype=float)[use[b]], np.asarray(z[b])[use[b]]
+        if len(zb) < 4 or not np.all(np.isfinite(zb)):
+            continue
+        scale = 1.0 / np.maximum(np.abs(zb), 1e-12)
+
+        def misfit(log_p):
+            e = (series_impedance(np.exp(log_p), fb) - zb) * scale
+            return np.r_[e.real, e.imag]
+
+        lo = fb.argmin()
+        kt0 = abs(zb[lo])
+        start = np.log([prior[0], prior[1], prior[2], kt0, 0.01 * kt0, 1e-3 * prior[0]])
+        fit = scipy.optimize.least_squares(misfit, start, method="trf", x_scale=1.0, max_nfev=400)
+        out[b, :6] = np.exp(fit.x)
+        out[b, 6] = math.sqrt(2.0 * np.mean(fit.fun ** 2))
+    return out
 
 
 def robust_fit(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray | None = None):
@@ -174,6 +212,8 @@ class ProbeIdentifier:
         self.searching = np.ones(b, dtype=bool)
         self.accepted = np.zeros(b, dtype=bool)
         self.result = np.repeat(self.prior[None], b, axis=0)
+        self.interface = np.zeros((b, 3))  # (k_t, c_t, M) identified; 0: rigid
+        self.too_soft = np.zeros(b, dtype=bool)  # the probe saw a cuff on soft tissue rather than the wrist
         self.residual = np.full(b, np.nan)
 
     @property
@@ -248,12 +288,26 @@ class ProbeIdentifier:
         fit = np.stack([i, c, kk], axis=1)
         new = (closing & np.all((fit > lo) & (fit < hi), axis=1)  # (NaN: too few probes clear)
                & (res <= self.options.max_residual))
+        # a wrist-alone fit that matches but with far less inertia than any wrist: what moves with the piston
+        # at the probes is a cuff on soft tissue, not the hand (too soft to fit a series model to, and to
+        # cancel through)
+        self.too_soft |= (closing & ~new & (res <= self.options.max_residual) & (i > 0) & (i < lo[0])
+                          & (kk > 0) & (c > 0))
+        # where the wrist alone does not fit, the wrist behind a soft interface (cuff tissue and straps)
+        series = closing & ~new & ~self.too_soft
+        if series.any():
+            sf = fit_series(self.frequency_hz, z, use & series[:, None], self.prior)
+            soft = (series & np.all((sf[:, :3] > lo) & (sf[:, :3] < hi), axis=1)
+                    & (sf[:, 6] <= self.options.max_residual))
+            fit[soft], res[soft] = sf[soft, :3], sf[soft, 6]
+            self.interface[soft] = sf[soft, 3:6]
+            new |= soft
         self.residual = np.where(closing, res, self.residual)
         self.result[new] = fit[new]
         self.accepted |= new
-        self.searching &= ~new
+        self.searching &= ~(new | self.too_soft)
         return new
 
 
 __all__ = ["IdentificationOptions", "ProbeIdentifier", "choose_probes", "clear_of_tremor", "fit_impedance",
-           "hann_leakage", "robust_fit"]
+           "fit_series", "hann_leakage", "robust_fit", "series_impedance"]

@@ -31,20 +31,37 @@ def params():
     return PneumaticParams.from_model(build_model(load_scenario("tremor-severe")), 0)
 
 
-def _wrist_run(params, can, tremor_nm, force_n=None, seed=0, actuator=lambda command: command):
-    """Simulate I θ̈ + c θ̇ + k θ = d + r·F exactly (zero-order hold over each tick) with the canceller `can`
-    observing; F is `force_n` (T,) (the canceller's command is then not applied) or, with None,
-    `actuator` of the canceller's own command. Returns the observer's tremor estimate (T,) and the force
-    applied (T,)."""
+def _plant(interface=None):
+    """(Φ, Γd, Γf, angle) of the synthetic wrist discretised exactly over a tick (zero-order hold): the bones
+    I θ̈ + c θ̇ + k θ = d + τt and, with `interface` = (k_t, c_t, M), a cuff of inertia M at the piston joined
+    to them by the tissue, M θ̈p = r·F − τt, τt = k_t (θp − θ) + c_t (θ̇p − θ̇) (without: τt = r·F, θp = θ).
+    `angle` picks the piston's angle out of the state."""
     i, c, k = WRIST.inertia_kg_m2, WRIST.damping_nm_s_rad, WRIST.stiffness_nm_rad
-    m = np.zeros((3, 3))
-    m[:2, :2] = [[0.0, 1.0], [-k / i, -c / i]]
-    m[1, 2] = 1.0 / i
-    e = scipy.linalg.expm(m * DT)
-    phi, gam = e[:2, :2], e[:2, 2]
+    if interface is None:
+        a = np.array([[0.0, 1.0], [-k / i, -c / i]])
+        b = np.array([[0.0, 0.0], [1.0 / i, ARM_M / i]])
+        angle = np.array([1.0, 0.0])
+    else:
+        kt, ct, m = interface  # state θ, θ̇, θp, θ̇p
+        a = np.array([[0.0, 1.0, 0.0, 0.0], [-(k + kt) / i, -(c + ct) / i, kt / i, ct / i],
+                      [0.0, 0.0, 0.0, 1.0], [kt / m, ct / m, -kt / m, -ct / m]])
+        b = np.array([[0.0, 0.0], [1.0 / i, 0.0], [0.0, 0.0], [0.0, ARM_M / m]])
+        angle = np.array([0.0, 0.0, 1.0, 0.0])
+    n = a.shape[0]
+    mat = np.zeros((n + 2, n + 2))
+    mat[:n, :n], mat[:n, n:] = a, b
+    e = scipy.linalg.expm(mat * DT)
+    return e[:n, :n], e[:n, n], e[:n, n + 1], angle
+
+
+def _wrist_run(params, can, tremor_nm, force_n=None, seed=0, actuator=lambda command: command, interface=None):
+    """Simulate the synthetic wrist (`_plant`) exactly with the canceller `can` observing the piston; F is
+    `force_n` (T,) (the canceller's command is then not applied) or, with None, `actuator` of the
+    canceller's own command. Returns the observer's tremor estimate (T,) and the force applied (T,)."""
+    phi, gam_d, gam_f, angle_of = _plant(interface)
     cyl, sup = params.cylinder, params.supply
     rng = np.random.default_rng(seed)
-    x = np.zeros(2)
+    x = np.zeros(len(angle_of))
     est = np.empty(len(tremor_nm))
     applied = np.empty(len(tremor_nm))
     f = 0.0
@@ -53,14 +70,14 @@ def _wrist_run(params, can, tremor_nm, force_n=None, seed=0, actuator=lambda com
             f = force_n[n]
         pressure = np.array([[sup.atm_pressure + 2e5 + f / cyl.area_a_m2,
                               sup.atm_pressure + 2e5 * cyl.area_a_m2 / cyl.area_b_m2]])
-        angle = x[0] + rng.normal() * POSITION_NOISE_M / ARM_M
+        angle = angle_of @ x + rng.normal() * POSITION_NOISE_M / ARM_M
         can.observe(n * DT, pressure, np.array([angle]), np.array([ARM_M]))
         command = float(can.command(np.array([7.0]))[0])
         est[n] = can.tremor_nm[0]
         if force_n is None:
             f = actuator(command)  # applied over the tick
         applied[n] = f
-        x = phi @ x + gam * (d + ARM_M * f)
+        x = phi @ x + gam_d * d + gam_f * f
     return est, applied
 
 
@@ -91,6 +108,91 @@ def test_observer_recovers_a_known_tremor_torque_under_an_arbitrary_force(params
     # the orthosis's own force is subtracted: another force leaves the estimate the tremor's
     other, _ = _wrist_run(params, _observer(params), tremor, -2.0 * force)
     assert _rel_error(t, other, tremor) < 0.03
+
+
+#: A soft interface for the synthetic wrist (k_t, c_t, M): ten times the default `[cuffs]` tissue on the
+#: forearm model's 3 cm arm as a rotational stiffness and damping at the wrist, and the hand cuff's inertia
+#: (docs/tremor.md, "Through soft tissue"); |Z/K| ≈ 0.4 at 7 Hz.
+SOFT = (8.4, 0.071, 3.3e-5)
+#: … and the default tissue itself (|Z/K| ≈ 4 at 7 Hz: softer than the wrist).
+SOFTEST = (0.84, 0.0071, 3.3e-5)
+SOFT_OPTIONS = dict(interface_stiffness_nm_rad=SOFT[0], interface_damping_nm_s_rad=SOFT[1], max_interface_ratio=1.0)
+
+
+def test_observer_recovers_a_known_tremor_torque_through_a_soft_cuff(params):
+    """The piston moves by the tissue's deformation under the orthosis's own force as well; with the
+    interface in the measurement correction the estimate is the tremor's whatever the force (what is left
+    is the cuff's inertia, which the correction leaves out: M ω²/|K| = 4 % at the 17 Hz force), without it
+    the force's own torque is a large part of it."""
+    t, tremor, force = _signals()
+    options = TorqueOptions(identify=False, **SOFT_OPTIONS)
+    for applied in (force, -force):
+        est, _ = _wrist_run(params, _observer(params, options=options), tremor, applied, interface=SOFT)
+        assert _rel_error(t, est, tremor) < 0.08  # measured 5.9 %
+    rigid, _ = _wrist_run(params, _observer(params), tremor, force, interface=SOFT)
+    assert _rel_error(t, rigid, tremor) > 0.4  # measured 63 %
+
+
+def _bones_reduction_db(params, can, interface, duration_s=6.0):
+    """Closed loop on the synthetic wrist behind `interface`: the reduction (dB) of the bones' motion in
+    3–16 Hz after 3 s against the same run without the orthosis's force, and the fraction of ticks at the
+    force bound."""
+    t, tremor, _ = _signals(duration_s)
+    phi, gam_d, gam_f, _ = _plant(interface)
+    free = np.zeros((len(t), len(phi)))
+    for n in range(1, len(t)):
+        free[n] = phi @ free[n - 1] + gam_d * tremor[n - 1]
+    bones = np.zeros(len(t))
+    x = np.zeros(len(phi))
+    _, force = _wrist_run(params, can, tremor, interface=interface,
+                          actuator=lambda command: float(np.clip(command, -25.0, 25.0)))
+    for n in range(len(t)):
+        bones[n] = x[0]
+        x = phi @ x + gam_d * tremor[n] + gam_f * force[n]
+    sos = sps.butter(4, (3.0, 16.0), btype="band", fs=1.0 / DT, output="sos")
+    w = t > 3.0
+    left, before = (np.std(sps.sosfiltfilt(sos, v)[w]) for v in (bones, free[:, 0]))
+    return 20 * math.log10(before / left), float(np.mean(np.abs(force[w]) >= 25.0))
+
+
+def test_cancellation_through_a_soft_cuff_needs_the_interface_in_the_observer(params):
+    """Closed on the synthetic wrist behind the soft interface: the rigid observer feeds the orthosis's
+    own torque back (the piston's motion under it reads as tremor) and the force runs into its bound; with
+    the interface in the measurement correction the loop cancels the tremor (measured 46 dB; a 5 % stiffer
+    k̂_t: 34 dB)."""
+    rigid_db, rigid_clipped = _bones_reduction_db(params, _observer(params), SOFT)
+    assert rigid_db < 0.0 and rigid_clipped > 0.5  # measured −7 dB, 99 % at the bound
+    soft_db, soft_clipped = _bones_reduction_db(params, _observer(params, options=TorqueOptions(
+        identify=False, **SOFT_OPTIONS)), SOFT)
+    assert soft_db > 30.0 and soft_clipped == 0.0
+
+
+def test_probe_identifies_the_wrist_and_the_soft_interface_within_10_percent(params):
+    """The calibration probe through the soft interface (6 probes, a 2.4 s window), a 7 Hz tremor on
+    top: the wrist alone does not fit, the wrist behind the interface does: I, c, k, k_t, c_t within 10 %
+    (measured ≤ 1.6 %). The cuff's inertia M is fitted too but only loosely (it shows above 30 Hz)."""
+    _, tremor, _ = _signals(duration_s=3.0)
+    i, c, k = WRIST.inertia_kg_m2, WRIST.damping_nm_s_rad, WRIST.stiffness_nm_rad
+    options = TorqueOptions(identify=True, gain=0.0, identify_probes=6, identify_duration_s=2.4)
+    can = _observer(params, WristModel(i * 1.5, c * 0.6, k * 0.7), options)
+    _wrist_run(params, can, tremor, seed=3, interface=SOFT)
+    ident = can.identifier
+    assert bool(ident.accepted[0]) and ident.attempts[0] == 1 and not ident.too_soft[0]
+    assert can.wrist[0] == pytest.approx([i, c, k], rel=0.10)
+    assert can.interface[0] == pytest.approx(SOFT[:2], rel=0.10)
+    assert 0.0 < ident.interface[0, 2] < 3 * SOFT[2]
+
+
+def test_no_cancellation_through_an_interface_softer_than_the_wrist(params):
+    """Behind the default tissue the piston's impedance is the cuff's, not the wrist's (the probe fits an
+    inertia far below any wrist's): the member does not cancel, and the loop stays quiet where the
+    rigid observer's cancellation on the prior drives the force to its bound."""
+    old_db, old_clipped = _bones_reduction_db(params, _observer(params, options=TorqueOptions(identify=False)), SOFTEST)
+    assert old_db < 0.0 and old_clipped > 0.5  # measured −8.6 dB, 99 % at the bound
+    can = _observer(params, options=TorqueOptions(identify=True))
+    db, clipped = _bones_reduction_db(params, can, SOFTEST)
+    assert bool(can.identifier.too_soft[0]) and not can.identifier.accepted[0]
+    assert clipped == 0.0 and abs(db) < 1.0  # the probe only: the tremor is neither reduced nor amplified
 
 
 def test_a_wrong_wrist_model_scales_each_tone_by_the_impedance_ratio(params):
