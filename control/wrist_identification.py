@@ -290,12 +290,13 @@ class ProbeIdentifier:
                & (res <= self.options.max_residual))
         # what moves with the piston at the probes is a cuff on soft tissue, not the hand (too soft to fit a
         # series model to, and to cancel through): a wrist-alone fit that matches with far less inertia
-        # than any wrist, or at the highest probe clear of the tremor an impedance below the least damping
-        # any wrist has there (|Z| ≥ Im Z = c ω)
+        # than any wrist (below the prior's range by its factor again), or at the highest probe clear of
+        # the tremor an impedance below the least damping any wrist has there (|Z| ≥ Im Z = c ω)
         top = np.where(use, np.arange(z.shape[1]), -1).max(axis=1)
         rows = np.arange(z.shape[0])
         under = (top >= 0) & (np.abs(z[rows, top]) < lo[1] * 2 * np.pi * self.frequency_hz[rows, top])
-        self.too_soft |= closing & ~new & (under | ((res <= self.options.max_residual) & (i > 0) & (i < lo[0])
+        self.too_soft |= closing & ~new & (under | ((res <= self.options.max_residual) & (i > 0)
+                                                    & (i < lo[0] / self.options.prior_factor)
                                                     & (kk > 0) & (c > 0)))
         # where the wrist alone does not fit, the wrist behind a soft interface (cuff tissue and straps)
         series = closing & ~new & ~self.too_soft
