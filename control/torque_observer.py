@@ -19,7 +19,8 @@ Per tick, over a batch of B members (one compiled kernel each half):
    relation θh = (dh + τh)/Z holds for the filtered signals), state [θh, θ̇h, b, p1, q1, …, pM, qM]:
 
        [θh, θ̇h]⁺ = Φ [θh, θ̇h] + Γ (τh + b + Σ p_r)     (Z discretised exactly, torque held over a tick)
-       b⁺ = b + w_b                                   (what is left of the slow torques)
+       b⁺ = b + w_b                                   (what is left of the slow torques; the walk ∝ the tremor's
+                                                       size up to `bias_reference_nm`)
        [p_r, q_r]⁺ = R(r ω̂ T) [p_r, q_r] + w_r         (internal model of the r-th harmonic, r = 1 … M)
 
    measured θh (noise σθ = the position sensor's σ / r). p_r + j q_r is the r-th harmonic's phasor of
@@ -59,6 +60,7 @@ from orthosim.control.wrist_identification import IdentificationOptions, ProbeId
 _MAX_HARMONICS = 3
 _MAX_PHASE_RAD = math.radians(45.0)  # bound of the learnt actuator phase arg α_r
 _MAX_OFFSET = 0.1  # bound of each part of the local complex frequency's offset ẋ/x, relative to r f̂
+_BIAS_HOLD_S = 2.0  # decay time of the held fundamental amplitude that scales the slow torque's walk
 _H0 = 3  # state index of the first harmonic: [θh, θ̇h, b, x_1, y_1, …]
 
 
@@ -72,7 +74,8 @@ class TorqueOptions:
     harmonic_noise_per_sqrt_s: float = 1.0  # random-walk intensity of each phasor, relative to its amplitude
     harmonic_rate_noise: float = 100.0  # random-walk intensity of each phasor's rate, relative, 1/s^1.5
     harmonic_noise_floor_nm: float = 0.003  # … at least this amplitude, N·m (the search while none is seen)
-    bias_noise_nm: float = 0.5  # random-walk intensity of the slow torque b, N·m/√s
+    bias_noise_nm: float = 0.5  # random-walk intensity of the slow torque b, N·m/√s, for tremors of …
+    bias_reference_nm: float = 0.3  # … at least this amplitude; in proportion to a smaller tremor's
     velocity_noise_rad_s: float = 5.0  # model error on θ̇, rad/s/√s
     command_lowpass_hz: float = 60.0  # 2nd-order low-pass of the cancelling force (0: none)
     command_highpass_hz: float = 0.0  # 2nd-order high-pass of the cancelling force (0: none)
@@ -111,7 +114,7 @@ class TorqueOptions:
     def __post_init__(self) -> None:
         check_option_fields("orthosis.torque", self,
                             positive=("dob_bandwidth_hz", "highpass_hz", "min_frequency_hz", "max_frequency_hz",
-                                      "initial_frequency_hz", "max_force_n", "wrist_inertia_kg_m2"),
+                                      "initial_frequency_hz", "max_force_n", "wrist_inertia_kg_m2", "bias_reference_nm"),
                             nonnegative=("harmonic_noise_per_sqrt_s", "harmonic_noise_floor_nm", "harmonic_rate_noise",
                                          "bias_noise_nm", "velocity_noise_rad_s", "learning_rate", "gain",
                                          "command_lowpass_hz", "command_highpass_hz", "stiffness_n_per_mm",
@@ -199,7 +202,7 @@ def _biquad(cf, z, i, b, x, first):
 #: Indices of the constants array of the kernels (`TorqueCanceller._consts`).
 _CONSTANTS = ("area_a_m2", "area_b_m2", "atm_pa", "position_var_m2", "dt_s", "gain", "learning_rate",
               "min_w", "max_w", "initial_w", "max_force_n", "bias_var", "harmonic_var", "velocity_var", "harmonic_floor",
-              "rate_var")
+              "rate_var", "bias_reference_nm2", "bias_hold_decay")
 
 
 @_k.jit
@@ -252,7 +255,7 @@ def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, soft, sof
 
 @_k.jit
 def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, probe, cancel, s, p, a_hat, f_mat,
-             scratch, force, tremor, amplitude):
+             scratch, force, tremor, amplitude, hold):
     """Second half of a tick for B members (module docstring, 3 and the time update of 2): the
     cancelling force (for the members where `cancel` (B,)) plus the identification `probe` (B,), the
     tremor-torque estimate (B,) and its fundamental's amplitude (B,). phi_m (B, 2, 2), gam_m (B, 2): each
@@ -352,7 +355,11 @@ def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, pro
                 p[b, i, j] = acc
                 p[b, j, i] = acc
         p[b, 1, 1] += c[13] * dt
-        p[b, 2, 2] += c[11] * dt
+        # the slow torque's walk ∝ the fundamental's amplitude held over its modulation's dips, up to
+        # bias_reference_nm (the filter's split between b and the phasors does not depend on the tremor's size)
+        a1 = np.maximum(s[b, _H0] * s[b, _H0] + s[b, _H0 + 1] * s[b, _H0 + 1], c[14] * c[14])
+        hold[b] = np.maximum(a1, hold[b] * c[17])
+        p[b, 2, 2] += c[11] * np.minimum(hold[b] / c[16], 1.0) * dt
         for r in range(m):  # each phasor's and rate's random walk ∝ its amplitude (AM and FM are relative)
             i = _H0 + 4 * r
             a2 = np.maximum(s[b, i] * s[b, i] + s[b, i + 1] * s[b, i + 1], c[14] * c[14]) * dt
@@ -387,7 +394,9 @@ class TorqueCanceller:
                   "max_w": 2 * math.pi * o.max_frequency_hz, "initial_w": 2 * math.pi * o.initial_frequency_hz,
                   "max_force_n": o.max_force_n, "bias_var": o.bias_noise_nm ** 2,
                   "harmonic_var": o.harmonic_noise_per_sqrt_s ** 2, "harmonic_floor": o.harmonic_noise_floor_nm,
-                  "rate_var": o.harmonic_rate_noise ** 2, "velocity_var": o.velocity_noise_rad_s ** 2}
+                  "rate_var": o.harmonic_rate_noise ** 2, "velocity_var": o.velocity_noise_rad_s ** 2,
+                  "bias_reference_nm2": o.bias_reference_nm ** 2,
+                  "bias_hold_decay": math.exp(-2.0 * self.dt_s / _BIAS_HOLD_S)}
         self._consts = np.array([consts[k] for k in _CONSTANTS])
         self._hp = np.array(_butterworth2(o.highpass_hz, self.dt_s, True))
         # the command's 2nd-order low-pass and high-pass, each where its corner is set
@@ -460,6 +469,7 @@ class TorqueCanceller:
         self._tau_h = np.zeros(b)
         self._theta_h = np.zeros(b)
         self._probe_h = np.zeros((b, 2))
+        self._hold = np.zeros(b)
         self._first = True
         self._shapes = ((b, 2), (b,), (b,))
         self._arm = np.ones(b)
@@ -520,7 +530,7 @@ class TorqueCanceller:
         amplitude = np.empty(self.batch_size)
         _command(self._consts, self._phi_m, self._gam_m, self._hp, self._cmd_sos, self._cmd_z, f, self._arm,
                  self._tau_h, probe, cancel, self._s, self._p, self._a_hat, self._f_mat, self._scratch, force, tremor,
-                 amplitude)
+                 amplitude, self._hold)
         self.tremor_nm, self.amplitude_nm = tremor, amplitude
         return force
 

@@ -355,6 +355,27 @@ def test_the_cancellation_is_compensated_for_the_tremors_growth(params):
         assert 20 * math.log10(np.std(left) / np.std(before)) < -35.0, corner
 
 
+def test_the_slow_torques_walk_follows_the_tremors_size(params):
+    """A tremor ten times smaller (0.02 N·m, amplitude-modulated as above): with the slow torque's walk
+    in proportion to the tremor's amplitude the cancellation leaves less than with the walk of a severe
+    tremor (`bias_reference_nm` tiny: the fixed 0.5 N·m/√s), which at 7 Hz is comparable to the tremor
+    and takes part of it from the phasors (measured −16.2 against −13.8 dB; the sensor's noise sets the
+    rest); at 0.2 N·m the two differ by less than 1 dB (−41.6 / −41.2 dB)."""
+    t = np.arange(int(6.0 / DT)) * DT
+    sos = sps.butter(4, (3.0, 12.0), btype="band", fs=1.0 / DT, output="sos")
+    w = t > 2.0
+    left_db = {}
+    for amplitude_nm in (0.2, 0.02):
+        tremor = amplitude_nm * (1 + 0.5 * np.sin(2 * np.pi * 0.5 * t)) * np.sin(2 * np.pi * 7.0 * t)
+        for reference_nm in (0.3, 1e-3):
+            can = _observer(params, options=TorqueOptions(identify=False, bias_reference_nm=reference_nm))
+            _, force = _wrist_run(params, can, tremor)
+            left, before = (sps.sosfiltfilt(sos, x)[w] for x in (tremor + ARM_M * force, tremor))
+            left_db[amplitude_nm, reference_nm] = 20 * math.log10(np.std(left) / np.std(before))
+    assert left_db[0.02, 0.3] < left_db[0.02, 1e-3] - 1.5
+    assert abs(left_db[0.2, 0.3] - left_db[0.2, 1e-3]) < 1.0 and left_db[0.2, 0.3] < -38.0
+
+
 def test_hann_leakage_bounds_the_windowed_dft_of_an_offset_tone():
     """The sidelobe envelope is an upper bound of a Hann-windowed single-bin DFT's response to a tone
     Δ bins away (1.5 … 8 bins) and meets it at the sidelobe peaks (within 10 %)."""
