@@ -5,7 +5,7 @@
     python benchmarks/suppression_seeds.py --set 'uncertainty.wrist_inertia=0.3' --write
 
 Each case is a built-in tremor scenario, or tremor-severe / tremor-voluntary with overrides (the
-`EXTRA` cases: 3–12 Hz, 0.03–0.5 N·m, harmonics up to 40 %, holding and point-to-point movements).
+`EXTRA` cases: 3–12 Hz, 0.03–0.5 N·m, harmonics up to 40 %, holding, point-to-point and 0.5 Hz movements).
 Per case and strategy the seeds run as one batch (`orthosim.sims.batch.run_batch`), each against its
 own orthosis-off baseline. Columns (definitions: sims/tremor_metrics.py): reduction at the fundamental
 and the 2nd harmonic (dB, median / worst), the estimator's lock-on (s, median / worst), the opposing
@@ -36,6 +36,7 @@ EXTRA = (
       'voluntary={kind="min_jerk", start_rad=-0.3, end_rad=0.3, start_s=0.5, duration_s=1.2, dwell_s=1.0, '
       'repeat=true}']),
     ("4.5 Hz, 0.3 N·m, 0.5 Hz movement", "tremor-voluntary", ["tremor.frequency_hz=4.5"]),
+    ("6 Hz, 0.03 N·m, 0.5 Hz movement", "tremor-voluntary", ["tremor.amplitude_nm=0.03"]),
 )
 #: The damper strategies' settings (the built-ins carry the torque strategy's defaults only): the
 #: tremor-band damper on the high-passed piston motion, halved at 60 °/s, and 500 N·s/m of cancellation.

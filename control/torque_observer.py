@@ -19,8 +19,8 @@ Per tick, over a batch of B members (one compiled kernel each half):
    relation θh = (dh + τh)/Z holds for the filtered signals), state [θh, θ̇h, b, p1, q1, …, pM, qM]:
 
        [θh, θ̇h]⁺ = Φ [θh, θ̇h] + Γ (τh + b + Σ p_r)     (Z discretised exactly, torque held over a tick)
-       b⁺ = b + w_b                                   (what is left of the slow torques; the walk ∝ the tremor's
-                                                       size up to `bias_reference_nm`)
+       b⁺ = b + w_b                                   (what is left of the slow torques; the walk ∝ the larger
+                                                       of the tremor and the slow torque, up to `bias_reference_nm`)
        [p_r, q_r]⁺ = R(r ω̂ T) [p_r, q_r] + w_r         (internal model of the r-th harmonic, r = 1 … M)
 
    measured θh (noise σθ = the position sensor's σ / r). p_r + j q_r is the r-th harmonic's phasor of
@@ -61,6 +61,8 @@ _MAX_HARMONICS = 3
 _MAX_PHASE_RAD = math.radians(45.0)  # bound of the learnt actuator phase arg α_r
 _MAX_OFFSET = 0.1  # bound of each part of the local complex frequency's offset ẋ/x, relative to r f̂
 _BIAS_HOLD_S = 2.0  # decay time of the held fundamental amplitude that scales the slow torque's walk
+_SLOW_HZ = 2.0  # low-pass of the slow torque the observer's high-pass lets through (its size scales b's walk)
+_SLOW_WEIGHT = 3.0  # … weighed against the tremor's amplitude: a voluntary movement's keeps the full walk
 _H0 = 3  # state index of the first harmonic: [θh, θ̇h, b, x_1, y_1, …]
 
 
@@ -207,7 +209,7 @@ _CONSTANTS = ("area_a_m2", "area_b_m2", "atm_pa", "position_var_m2", "dt_s", "ga
 
 @_k.jit
 def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, soft, soft_z, qz, hpz, s, p, row0, tau,
-             tau_h, theta_h, probe_h, signal):
+             tau_h, theta_h, probe_h, signal, slow_cf, slow):
     """First half of a tick for B members (module docstring, 1 and the measurement update of 2).
     phi_q (2, 2), gam_q (2,): Q discretised; out_q (B, 3): dQ's θ path output C·x + D·θ as (C0, C1, D);
     soft (B, 4): the soft interface's deformation filter (a, b0, b1) and its error's variance per m² of
@@ -233,6 +235,8 @@ def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, soft, sof
             qz[b, 0], qz[b, 1], qz[b, 2], qz[b, 3] = th, 0.0, tq, 0.0
         # dQ = Q·(Ẑθ − τo): the θ path's output, minus the τ path's low-passed state
         signal[b] = out_q[b, 0] * qz[b, 0] + out_q[b, 1] * qz[b, 1] + out_q[b, 2] * th - qz[b, 2]
+        # the slow torque the observer's high-pass lets through: dQ high-passed, then low-passed
+        slow[b] = _biquad(slow_cf, hpz, 5, b, _biquad(hpc, hpz, 4, b, signal[b], first), first)
         for k, u in ((0, th), (2, tq)):
             x0, x1 = qz[b, k], qz[b, k + 1]
             qz[b, k] = phi_q[0, 0] * x0 + phi_q[0, 1] * x1 + gam_q[0] * u
@@ -255,7 +259,7 @@ def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, soft, sof
 
 @_k.jit
 def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, probe, cancel, s, p, a_hat, f_mat,
-             scratch, force, tremor, amplitude, hold):
+             scratch, force, tremor, amplitude, slow, hold):
     """Second half of a tick for B members (module docstring, 3 and the time update of 2): the
     cancelling force (for the members where `cancel` (B,)) plus the identification `probe` (B,), the
     tremor-torque estimate (B,) and its fundamental's amplitude (B,). phi_m (B, 2, 2), gam_m (B, 2): each
@@ -355,10 +359,11 @@ def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, pro
                 p[b, i, j] = acc
                 p[b, j, i] = acc
         p[b, 1, 1] += c[13] * dt
-        # the slow torque's walk ∝ the fundamental's amplitude held over its modulation's dips, up to
-        # bias_reference_nm (the filter's split between b and the phasors does not depend on the tremor's size)
+        # the slow torque's walk ∝ the larger of the fundamental's amplitude and (weighed) the slow torque's
+        # own, held over their dips, up to bias_reference_nm: the filter's split between b and the phasors
+        # does not depend on the tremor's size, and a movement's slow torque keeps the walk it needs
         a1 = np.maximum(s[b, _H0] * s[b, _H0] + s[b, _H0 + 1] * s[b, _H0 + 1], c[14] * c[14])
-        hold[b] = np.maximum(a1, hold[b] * c[17])
+        hold[b] = np.maximum(np.maximum(a1, _SLOW_WEIGHT * _SLOW_WEIGHT * slow[b] * slow[b]), hold[b] * c[17])
         p[b, 2, 2] += c[11] * np.minimum(hold[b] / c[16], 1.0) * dt
         for r in range(m):  # each phasor's and rate's random walk ∝ its amplitude (AM and FM are relative)
             i = _H0 + 4 * r
@@ -399,6 +404,7 @@ class TorqueCanceller:
                   "bias_hold_decay": math.exp(-2.0 * self.dt_s / _BIAS_HOLD_S)}
         self._consts = np.array([consts[k] for k in _CONSTANTS])
         self._hp = np.array(_butterworth2(o.highpass_hz, self.dt_s, True))
+        self._slow_cf = np.array(_butterworth2(_SLOW_HZ, self.dt_s, False))
         # the command's 2nd-order low-pass and high-pass, each where its corner is set
         self._cmd_sos = np.array([_butterworth2(f, self.dt_s, hp) for f, hp in
                                   ((o.command_lowpass_hz, False), (o.command_highpass_hz, True)) if f]).reshape(-1, 5)
@@ -453,7 +459,8 @@ class TorqueCanceller:
             self.identifier.reset(b)
         self._qz = np.zeros((b, 4))
         self._cmd_z = np.zeros((b, len(self._cmd_sos), 2))
-        self._hpz = np.zeros((b, 4, 2))
+        self._hpz = np.zeros((b, 6, 2))
+        self._slow = np.zeros(b)
         self._s = np.zeros((b, n))
         p0 = np.zeros((n, n))
         p0[0, 0], p0[1, 1], p0[2, 2] = 1e-6, 1e-2, 0.1
@@ -486,7 +493,7 @@ class TorqueCanceller:
         signal = np.empty(self.batch_size)
         _observe(self._consts, self._phi_q, self._gam_q, self._out_q, self._hp, self._first, pressure, theta, arm,
                  self._soft, self._soft_z, self._qz, self._hpz, self._s, self._p, self._row0,
-                 self._tau, self._tau_h, self._theta_h, self._probe_h, signal)
+                 self._tau, self._tau_h, self._theta_h, self._probe_h, signal, self._slow_cf, self._slow)
         self._first = False
         self._arm, self._time_s = arm, time_s
         ident = self.identifier
@@ -530,7 +537,7 @@ class TorqueCanceller:
         amplitude = np.empty(self.batch_size)
         _command(self._consts, self._phi_m, self._gam_m, self._hp, self._cmd_sos, self._cmd_z, f, self._arm,
                  self._tau_h, probe, cancel, self._s, self._p, self._a_hat, self._f_mat, self._scratch, force, tremor,
-                 amplitude, self._hold)
+                 amplitude, self._slow, self._hold)
         self.tremor_nm, self.amplitude_nm = tremor, amplitude
         return force
 

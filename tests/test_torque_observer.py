@@ -359,8 +359,8 @@ def test_the_slow_torques_walk_follows_the_tremors_size(params):
     """A tremor ten times smaller (0.02 N·m, amplitude-modulated as above): with the slow torque's walk
     in proportion to the tremor's amplitude the cancellation leaves less than with the walk of a severe
     tremor (`bias_reference_nm` tiny: the fixed 0.5 N·m/√s), which at 7 Hz is comparable to the tremor
-    and takes part of it from the phasors (measured −16.2 against −13.8 dB; the sensor's noise sets the
-    rest); at 0.2 N·m the two differ by less than 1 dB (−41.6 / −41.2 dB)."""
+    and takes part of it from the phasors (measured −16.1 against −13.8 dB; the sensor's noise sets the
+    rest); at 0.2 N·m the two differ by less than 1 dB (−42.0 / −41.6 dB)."""
     t = np.arange(int(6.0 / DT)) * DT
     sos = sps.butter(4, (3.0, 12.0), btype="band", fs=1.0 / DT, output="sos")
     w = t > 2.0
@@ -374,6 +374,19 @@ def test_the_slow_torques_walk_follows_the_tremors_size(params):
             left_db[amplitude_nm, reference_nm] = 20 * math.log10(np.std(left) / np.std(before))
     assert left_db[0.02, 0.3] < left_db[0.02, 1e-3] - 1.5
     assert abs(left_db[0.2, 0.3] - left_db[0.2, 1e-3]) < 1.0 and left_db[0.2, 0.3] < -38.0
+
+
+def test_a_slow_torque_keeps_the_slow_walk_without_a_tremor(params):
+    """No tremor, a movement's slow torque (0.3 N·m at 0.5 Hz): its size, not the absent tremor's, sets
+    the slow torque's walk, so it stays out of the phasors and the command (0.5 Hz component measured
+    0.021 N, 0.007 N with the fixed walk; scaled by the tremor alone: 0.34 N)."""
+    t = np.arange(int(10.0 / DT)) * DT
+    slow = {}
+    for reference_nm in (0.3, 1e-3):
+        can = _observer(params, options=TorqueOptions(identify=False, bias_reference_nm=reference_nm))
+        _, force = _wrist_run(params, can, 0.3 * np.sin(2 * np.pi * 0.5 * t))
+        slow[reference_nm] = _band_amplitude(t, force, 0.5)
+    assert slow[0.3] < 0.05 and slow[1e-3] < 0.05
 
 
 def test_hann_leakage_bounds_the_windowed_dft_of_an_offset_tone():
