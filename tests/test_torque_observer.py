@@ -306,6 +306,17 @@ def _band_amplitude(t, x, f_hz):
     return 2 * abs(np.sum(y * np.exp(-2j * np.pi * f_hz * t[w]))) / np.sum(hann)
 
 
+def _left_db(params, tremor, options):
+    """Closed on the synthetic wrist: 20·log10 of the tremor torque left (tremor + orthosis torque) over
+    the tremor, both band-passed 3–12 Hz, over t > 2 s."""
+    can = _observer(params, options=options)
+    _, force = _wrist_run(params, can, tremor)
+    sos = sps.butter(4, (3.0, 12.0), btype="band", fs=1.0 / DT, output="sos")
+    w = np.arange(len(tremor)) * DT > 2.0
+    left, before = (sps.sosfiltfilt(sos, x)[w] for x in (tremor + ARM_M * force, tremor))
+    return 20 * math.log10(np.std(left) / np.std(before))
+
+
 def test_cancellation_closed_on_the_synthetic_wrist_and_the_command_high_pass(params):
     """Closed on the synthetic wrist (the canceller's force applied), the tremor's 7 Hz component of the
     force cancels the tremor torque; a slow 0.5 Hz torque (a voluntary movement's) leaks into the command,
@@ -330,13 +341,8 @@ def test_the_cancellation_is_compensated_at_the_tremors_instantaneous_frequency(
     t = np.arange(int(6.0 / DT)) * DT
     phase = 2 * np.pi * (7.0 * t - 0.6 / (2 * np.pi * 0.25) * np.cos(2 * np.pi * 0.25 * t))
     tremor = 0.2 * np.sin(phase)
-    sos = sps.butter(4, (3.0, 12.0), btype="band", fs=1.0 / DT, output="sos")
-    w = t > 2.0
     for corner in (0.0, 2.0):
-        can = _observer(params, options=TorqueOptions(identify=False, command_highpass_hz=corner))
-        _, force = _wrist_run(params, can, tremor)
-        left, before = (sps.sosfiltfilt(sos, x)[w] for x in (tremor + ARM_M * force, tremor))
-        assert 20 * math.log10(np.std(left) / np.std(before)) < -33.0, corner
+        assert _left_db(params, tremor, TorqueOptions(identify=False, command_highpass_hz=corner)) < -33.0, corner
 
 
 def test_the_cancellation_is_compensated_for_the_tremors_growth(params):
@@ -346,13 +352,8 @@ def test_the_cancellation_is_compensated_for_the_tremors_growth(params):
     phasor's rotation alone: −36.9 / −32.6 dB)."""
     t = np.arange(int(6.0 / DT)) * DT
     tremor = 0.2 * (1 + 0.5 * np.sin(2 * np.pi * 0.5 * t)) * np.sin(2 * np.pi * 7.0 * t)
-    sos = sps.butter(4, (3.0, 12.0), btype="band", fs=1.0 / DT, output="sos")
-    w = t > 2.0
     for corner in (0.0, 2.0):
-        can = _observer(params, options=TorqueOptions(identify=False, command_highpass_hz=corner))
-        _, force = _wrist_run(params, can, tremor)
-        left, before = (sps.sosfiltfilt(sos, x)[w] for x in (tremor + ARM_M * force, tremor))
-        assert 20 * math.log10(np.std(left) / np.std(before)) < -35.0, corner
+        assert _left_db(params, tremor, TorqueOptions(identify=False, command_highpass_hz=corner)) < -35.0, corner
 
 
 def test_the_slow_torques_walk_follows_the_tremors_size(params):
@@ -362,16 +363,12 @@ def test_the_slow_torques_walk_follows_the_tremors_size(params):
     and takes part of it from the phasors (measured −16.1 against −13.8 dB; the sensor's noise sets the
     rest); at 0.2 N·m the two differ by less than 1 dB (−42.0 / −41.6 dB)."""
     t = np.arange(int(6.0 / DT)) * DT
-    sos = sps.butter(4, (3.0, 12.0), btype="band", fs=1.0 / DT, output="sos")
-    w = t > 2.0
     left_db = {}
     for amplitude_nm in (0.2, 0.02):
         tremor = amplitude_nm * (1 + 0.5 * np.sin(2 * np.pi * 0.5 * t)) * np.sin(2 * np.pi * 7.0 * t)
         for reference_nm in (0.3, 1e-3):
-            can = _observer(params, options=TorqueOptions(identify=False, bias_reference_nm=reference_nm))
-            _, force = _wrist_run(params, can, tremor)
-            left, before = (sps.sosfiltfilt(sos, x)[w] for x in (tremor + ARM_M * force, tremor))
-            left_db[amplitude_nm, reference_nm] = 20 * math.log10(np.std(left) / np.std(before))
+            left_db[amplitude_nm, reference_nm] = _left_db(
+                params, tremor, TorqueOptions(identify=False, bias_reference_nm=reference_nm))
     assert left_db[0.02, 0.3] < left_db[0.02, 1e-3] - 1.5
     assert abs(left_db[0.2, 0.3] - left_db[0.2, 1e-3]) < 1.0 and left_db[0.2, 0.3] < -38.0
 
