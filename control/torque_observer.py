@@ -63,6 +63,7 @@ _MAX_OFFSET = 0.1  # bound of each part of the local complex frequency's offset 
 _BIAS_HOLD_S = 2.0  # decay time of the held fundamental amplitude that scales the slow torque's walk
 _SLOW_HZ = 2.0  # low-pass of the slow torque the observer's high-pass lets through (its size scales b's walk)
 _SLOW_WEIGHT = 3.0  # … weighed against the tremor's amplitude: a voluntary movement's keeps the full walk
+_SATURATION_WINDOW_S = 0.5  # time constant of the average of the force at its bound (`saturation_stop_fraction`)
 _H0 = 3  # state index of the first harmonic: [θh, θ̇h, b, x_1, y_1, …]
 
 
@@ -99,6 +100,10 @@ class TorqueOptions:
     interface_damping_nm_s_rad: float = 0.0
     interface_uncertainty: float = 0.1  # relative error of the interface's deformation model (measurement noise)
     max_interface_ratio: float = 0.1  # no cancellation where |Ẑ/K̂| at f̂ exceeds this (a softer interface)
+    # a member whose cancelling force sits at max_force_n more than this fraction of the time (averaged over
+    # 0.5 s: a runaway's square wave, not a sine clipped at its peaks) stops cancelling for the rest of the
+    # run (0: never)
+    saturation_stop_fraction: float = 0.9
     # identification of the wrist by a calibration probe (`orthosim.control.wrist_identification`)
     identify: bool = True
     identify_start_s: float = IdentificationOptions.start_s
@@ -122,8 +127,11 @@ class TorqueOptions:
                                          "command_lowpass_hz", "command_highpass_hz", "stiffness_n_per_mm",
                                          "pressure_margin_pa", "wrist_damping_nm_s_rad", "wrist_stiffness_nm_rad",
                                          "interface_stiffness_nm_rad", "interface_damping_nm_s_rad", "interface_uncertainty",
-                                         "max_interface_ratio"),
+                                         "max_interface_ratio", "saturation_stop_fraction"),
                             integers=(("harmonics", 1, _MAX_HARMONICS),))
+        if not self.saturation_stop_fraction <= 1.0:
+            raise ValueError(f"orthosis.torque option 'saturation_stop_fraction' = {self.saturation_stop_fraction!r}: "
+                             "expected a value in [0, 1] (0: never stop)")
         if not self.min_frequency_hz < self.max_frequency_hz:
             raise ValueError(f"orthosis.torque option 'max_frequency_hz' = {self.max_frequency_hz!r}: expected a "
                              f"value > min_frequency_hz ({self.min_frequency_hz!r})")
@@ -477,6 +485,8 @@ class TorqueCanceller:
         self._theta_h = np.zeros(b)
         self._probe_h = np.zeros((b, 2))
         self._hold = np.zeros(b)
+        self._saturated = np.zeros(b)  # average of the cancelling force at its bound
+        self.stopped_s = np.full(b, np.nan)  # when a member's cancellation ran away and was stopped
         self._first = True
         self._shapes = ((b, 2), (b,), (b,))
         self._arm = np.ones(b)
@@ -532,6 +542,7 @@ class TorqueCanceller:
         cancel = self._cancel_always if ident is None else ident.first_done & ~ident.too_soft
         if self.interface[:, 0].any():  # not through an interface too soft to cancel through (docs/tremor.md)
             cancel = cancel & (self.interface_ratio(f) <= self.options.max_interface_ratio)
+        cancel = cancel & np.isnan(self.stopped_s)
         force = np.empty(self.batch_size)
         tremor = np.empty(self.batch_size)
         amplitude = np.empty(self.batch_size)
@@ -539,7 +550,21 @@ class TorqueCanceller:
                  self._tau_h, probe, cancel, self._s, self._p, self._a_hat, self._f_mat, self._scratch, force, tremor,
                  amplitude, self._slow, self._hold)
         self.tremor_nm, self.amplitude_nm = tremor, amplitude
+        self._stop_runaways(force, cancel)
         return force
+
+    def _stop_runaways(self, force: np.ndarray, cancel: np.ndarray) -> None:
+        """The members whose cancelling force has sat at its bound more than `saturation_stop_fraction` of
+        the last ≈ 0.5 s stop cancelling: a loop that runs away (a wrist model far off, soft cuffs the probe
+        did not catch) leaves the orthosis passive instead of shaking the wrist at the force's bound."""
+        fraction = self.options.saturation_stop_fraction
+        if not fraction:
+            return
+        keep = math.exp(-self.dt_s / _SATURATION_WINDOW_S)
+        at_bound = cancel & (np.abs(force) >= self.options.max_force_n)
+        self._saturated = keep * self._saturated + (1.0 - keep) * at_bound
+        self.stopped_s = np.where(np.isnan(self.stopped_s) & (self._saturated > fraction), self._time_s,
+                                  self.stopped_s)
 
     def interface_ratio(self, frequency_hz) -> np.ndarray:
         """(B,) |Ẑ/K̂| at `frequency_hz` (f̂ where it is > 0, else the initial frequency): how much the
@@ -578,6 +603,9 @@ class TorqueCanceller:
             out["probe_used"] = [bool(u) for u in ident.used[member]]
             if ident.too_soft[member]:
                 out["cancelling"] = False  # the probe saw a cuff on soft tissue, not the wrist
+        if not np.isnan(self.stopped_s[member]):  # ran away: stopped (`saturation_stop_fraction`)
+            out["stopped_s"] = float(self.stopped_s[member])
+            out["cancelling"] = False
         a = self.actuator_response[member]
         out["actuator_gain"] = [float(abs(v)) for v in a]
         out["actuator_phase_deg"] = [float(np.degrees(np.angle(v))) for v in a]

@@ -160,11 +160,27 @@ def test_cancellation_through_a_soft_cuff_needs_the_interface_in_the_observer(pa
     own torque back (the piston's motion under it reads as tremor) and the force runs into its bound; with
     the interface in the measurement correction the loop cancels the tremor (measured 46 dB; a 5 % stiffer
     k̂_t: 34 dB)."""
-    rigid_db, rigid_clipped = _bones_reduction_db(params, _observer(params), SOFT)
+    rigid_db, rigid_clipped = _bones_reduction_db(params, _observer(params, options=TorqueOptions(
+        identify=False, saturation_stop_fraction=0.0)), SOFT)
     assert rigid_db < 0.0 and rigid_clipped > 0.5  # measured −7 dB, 99 % at the bound
     soft_db, soft_clipped = _bones_reduction_db(params, _observer(params, options=TorqueOptions(
         identify=False, **SOFT_OPTIONS)), SOFT)
     assert soft_db > 30.0 and soft_clipped == 0.0
+
+
+def test_a_cancellation_that_runs_away_is_stopped(params):
+    """The rigid-cuff observer behind the soft interface, as above, with the default
+    `saturation_stop_fraction`: the force sits at its bound, the member stops cancelling within 2 s
+    and the orthosis is passive for the rest of the run (neither suppressing nor amplifying much); a
+    sine clipped at its peaks (a tremor the cylinder cannot cancel whole) is not a runaway."""
+    can = _observer(params)
+    db, clipped = _bones_reduction_db(params, can, SOFT)
+    assert 0.0 < can.stopped_s[0] < 2.0 and not can.describe()["cancelling"]  # measured 1.3 s
+    assert abs(db) < 1.0 and clipped == 0.0  # after 3 s
+    t, tremor, _ = _signals(duration_s=4.0)
+    big = _observer(params)
+    _wrist_run(params, big, 8.0 * tremor, actuator=lambda command: float(np.clip(command, -25.0, 25.0)))
+    assert np.isnan(big.stopped_s[0])
 
 
 def test_probe_identifies_the_wrist_and_the_soft_interface_within_10_percent(params):
@@ -187,7 +203,8 @@ def test_no_cancellation_through_an_interface_softer_than_the_wrist(params):
     """Behind the default tissue the piston's impedance is the cuff's, not the wrist's (the probe fits an
     inertia far below any wrist's): the member does not cancel, and the loop stays quiet where the
     rigid observer's cancellation on the prior drives the force to its bound."""
-    old_db, old_clipped = _bones_reduction_db(params, _observer(params, options=TorqueOptions(identify=False)), SOFTEST)
+    old_db, old_clipped = _bones_reduction_db(params, _observer(params, options=TorqueOptions(
+        identify=False, saturation_stop_fraction=0.0)), SOFTEST)
     assert old_db < 0.0 and old_clipped > 0.5  # measured −8.6 dB, 99 % at the bound
     can = _observer(params, options=TorqueOptions(identify=True))
     db, clipped = _bones_reduction_db(params, can, SOFTEST)
@@ -221,7 +238,8 @@ def test_signal_response_is_the_low_pass(params):
 
 @pytest.mark.parametrize("field, value", [("harmonics", 0), ("harmonics", 4), ("dob_bandwidth_hz", 0.0),
                                           ("learning_rate", 1.5), ("gain", 3.0), ("max_frequency_hz", 2.0),
-                                          ("wrist_inertia_kg_m2", -1.0)])
+                                          ("wrist_inertia_kg_m2", -1.0), ("bias_reference_nm", 0.0),
+                                          ("saturation_stop_fraction", 1.5), ("saturation_stop_fraction", -0.1)])
 def test_bad_options_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         TorqueOptions(**{field: value})
