@@ -223,7 +223,8 @@ def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, soft, sof
     soft (B, 4): the soft interface's deformation filter (a, b0, b1) and its error's variance per m² of
     moment arm, soft_z (B, 2) the filter's state (δ, previous τo). Writes tau (B,) the measured orthosis torque, tau_h (B,) and theta_h (B,) it and the bones'
     angle θ = θp − δ high-passed, probe_h (B, 2) the piston's angle and the orthosis's torque high-passed
-    (what the identification sees)."""
+    (what the identification sees), slow (B,) dQ high-passed and low-passed by slow_cf (the slow torque
+    the high-pass lets through)."""
     aa, ab, patm, position_var = c[0], c[1], c[2], c[3]
     n = s.shape[1]
     for b in range(theta.shape[0]):
@@ -271,7 +272,7 @@ def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, pro
     """Second half of a tick for B members (module docstring, 3 and the time update of 2): the
     cancelling force (for the members where `cancel` (B,)) plus the identification `probe` (B,), the
     tremor-torque estimate (B,) and its fundamental's amplitude (B,). phi_m (B, 2, 2), gam_m (B, 2): each
-    member's Ẑ discretised."""
+    member's Ẑ discretised; slow (B,) from `_observe`; hold (B,) the held amplitude² that scales b's walk."""
     dt, mu = c[4], c[6]
     n = s.shape[1]
     m = (n - _H0) // 4
