@@ -17,13 +17,11 @@ names the field; no traceback); 130 interrupted.
 
 The suite format, the metric names and the JUnit layout are described in docs/check.md.
 
-Wiring (sims/cli.py): `add_check_subcommand(subparsers)` registers the subcommand, `cmd_check(args)`
-runs it and returns the exit status. `main_for_tests(argv)` does both without the rest of the CLI.
+The parser is built in sims/cli.py; `cmd_check(args)` runs the command and returns the exit status.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import operator
@@ -35,10 +33,13 @@ import tomllib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, IO
+from typing import TYPE_CHECKING, Any, IO
 
 from orthosim.sims.parallel import run_ordered
 from orthosim.sims.scenario import ScenarioError
+
+if TYPE_CHECKING:  # the parser is built in sims/cli.py
+    import argparse
 
 SUITE_DIR = Path(__file__).resolve().parent / "suites"
 DEFAULT_SUITE = "default"
@@ -697,38 +698,7 @@ def _version() -> str:
 
 
 # ----------------------------------------------------------------------------------------------------
-# Command line
-
-
-def _jobs(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--jobs = {text!r}: expected a whole number >= 1") from None
-    if not 1 <= value <= 256:
-        raise argparse.ArgumentTypeError(f"--jobs = {text!r}: expected a whole number in [1, 256]")
-    return value
-
-
-def add_check_subcommand(subparsers) -> argparse.ArgumentParser:
-    """Register `check` on the `orthosim` parser's subparsers."""
-    p = subparsers.add_parser(
-        "check", help="run a suite of scenarios headless against thresholds (CI); exit 1 if one fails",
-        description="Run a suite of scenarios headless and compare their metrics with thresholds. "
-                    "SUITE: a built-in suite (" + ", ".join(builtin_suites()) + f"; default {DEFAULT_SUITE}) "
-                    "or the path of a suite TOML file (docs/check.md). Exit status: 0 all thresholds held, "
-                    "1 a threshold failed or a run was unstable or failed, 2 bad input.")
-    p.add_argument("suite", nargs="?", metavar="SUITE",
-                   help=f"built-in suite name or path to a suite .toml file (default: {DEFAULT_SUITE})")
-    p.add_argument("--junit", metavar="PATH", type=Path, help="write a JUnit XML report to PATH")
-    p.add_argument("--out", metavar="DIR", type=Path,
-                   help="folder for check.json and each case's outputs in DIR/<case>/ "
-                        "(default: runs/check/<suite name>)")
-    p.add_argument("--jobs", "-j", metavar="N", type=_jobs, default=1,
-                   help="run up to N cases at once in worker processes (default 1)")
-    p.add_argument("--rrd", action="store_true", help="also write each case's Rerun recording (slower)")
-    p.add_argument("--list", action="store_true", help="list the built-in suites and exit")
-    return p
+# Command line (the parser: sims/cli.py)
 
 
 def _error(message: str) -> None:
@@ -798,27 +768,3 @@ def _cmd_check(args: argparse.Namespace) -> int:
         return 1
     print("wrote " + ", ".join(str(p) for p in written))
     return 0 if result.passed else 1
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse that exits with status 2 and one line of message on bad usage (as the orthosim CLI)."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def main_for_tests(argv: Sequence[str] | None = None) -> int:
-    """`orthosim check ARGV...` without the rest of the CLI (tests, `python -m orthosim.sims.check`)."""
-    parser = _Parser(prog="orthosim")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    add_check_subcommand(sub)
-    try:
-        args = parser.parse_args(["check", *(sys.argv[1:] if argv is None else argv)])
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    return cmd_check(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main_for_tests())

@@ -40,12 +40,6 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"orthosim {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.add_parser("info", help="versions, plugin library and whether orthosim.pneumatic is registered")
-    from orthosim.sims import commands  # `run` and `list` (sims/commands.py)
-    from orthosim.sims.check import add_check_subcommand  # `check` (sims/check.py)
-    from orthosim.sims.montecarlo import add_montecarlo_subcommand  # `montecarlo` (sims/montecarlo.py)
-    from orthosim.sims.perf import add_bench_subcommand  # `bench` (sims/perf.py)
-    from orthosim.sims.tune import add_tune_subcommand  # `tune` (sims/tune.py)
-    from orthosim.sims.view import add_view_subcommand  # `view` (sims/view.py)
 
     compare = sub.add_parser(
         "compare", help="overlay two or more run folders in one recording and print their metrics side by side",
@@ -55,13 +49,187 @@ def _build_parser() -> argparse.ArgumentParser:
     compare.add_argument("runs", nargs="+", metavar="RUN", help="run folders (traces.csv, metrics.json)")
     compare.add_argument("--out", type=Path, metavar="PATH", default=None,
                          help="the recording to write (default runs/compare/recording.rrd)")
-    commands.add_subparsers(sub)
-    add_view_subcommand(sub)
-    add_check_subcommand(sub)
-    add_tune_subcommand(sub)
-    add_montecarlo_subcommand(sub)
-    add_bench_subcommand(sub)
+    for add in (_add_run_and_list, _add_view, _add_check, _add_tune, _add_montecarlo, _add_bench):
+        add(sub)
     return parser
+
+
+# The subcommands' arguments (each command's module runs it: `cmd_<name>(args)`); each function imports
+# what it uses, as `_build_parser` does (module docstring).
+
+
+def _add_run_and_list(subparsers) -> None:
+    """`run` and `list` (sims/commands.py)."""
+    from pathlib import Path
+
+    run = subparsers.add_parser(
+        "run", help="run a scenario (default: the default built-in) and write traces and metrics",
+        description="Run a scenario: a built-in name (see `orthosim list`) or a path to a TOML file.")
+    run.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                     help="built-in scenario name or path to a .toml file (default: the default built-in)")
+    run.add_argument("--out", metavar="DIR", type=Path,
+                     help="output folder for traces.csv and metrics.json (default: runs/<scenario name>)")
+    run.add_argument("--duration", metavar="S", type=_duration_s, help="override duration_s (seconds)")
+    run.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="extend", nargs="+",
+                     default=[], help="override a scenario key, e.g. --set reference.force.amplitude_n=10 "
+                                      "controller.type=smc (value: a TOML literal; put SCENARIO first)")
+    run.add_argument("--no-rrd", action="store_true",
+                     help="write no Rerun recording (DIR/recording.rrd)")
+    run.add_argument("--baseline", metavar="DIR",
+                     help="tremor scenarios: the orthosis-off run to compare against (a folder with "
+                          "traces.csv), or 'none'; default: run it (same scenario and seed, "
+                          "orthosis.mode = off) into DIR/baseline/")
+    subparsers.add_parser("list", help="list the built-in scenarios",
+                          description="List the built-in scenarios with their descriptions.")
+
+
+def _duration_s(text: str) -> float:
+    import argparse
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--duration = {text!r}: expected a number of seconds") from None
+    if not (math.isfinite(value) and 0 < value <= 3600):
+        raise argparse.ArgumentTypeError(f"--duration = {text!r}: expected a duration in (0, 3600] s")
+    return value
+
+
+def _add_view(subparsers) -> None:
+    """`view` (sims/view.py)."""
+    from orthosim.sims.view import DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT
+
+    p = subparsers.add_parser(
+        "view", help="open a run's Rerun recording in the viewer (or serve the web viewer)",
+        description="Open a Rerun recording: a .rrd file, a run folder containing recording.rrd, or a "
+                    "batch folder of recording-*.rrd files. On a machine without a display use "
+                    "--serve-web and open the printed URL in a browser.")
+    p.add_argument("path", metavar="PATH", help=".rrd file or run folder")
+    p.add_argument("--serve-web", action="store_true",
+                   help="serve the web viewer over HTTP instead of opening a window (headless machines)")
+    p.add_argument("--web-port", type=int, default=DEFAULT_WEB_PORT, metavar="PORT",
+                   help=f"HTTP port of the web viewer (default {DEFAULT_WEB_PORT})")
+    p.add_argument("--grpc-port", type=int, default=DEFAULT_GRPC_PORT, metavar="PORT",
+                   help=f"gRPC port the web page streams the recording from (default {DEFAULT_GRPC_PORT})")
+    p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                   help="address the web/gRPC servers listen on (default 127.0.0.1; 0.0.0.0 for all "
+                        "interfaces)")
+    p.add_argument("--print-command", action="store_true",
+                   help="print the rerun command that would run, and exit")
+
+
+def _add_check(subparsers) -> None:
+    """`check` (sims/check.py)."""
+    from pathlib import Path
+    from orthosim.sims.check import DEFAULT_SUITE, builtin_suites
+
+    p = subparsers.add_parser(
+        "check", help="run a suite of scenarios headless against thresholds (CI); exit 1 if one fails",
+        description="Run a suite of scenarios headless and compare their metrics with thresholds. "
+                    "SUITE: a built-in suite (" + ", ".join(builtin_suites()) + f"; default {DEFAULT_SUITE}) "
+                    "or the path of a suite TOML file (docs/check.md). Exit status: 0 all thresholds held, "
+                    "1 a threshold failed or a run was unstable or failed, 2 bad input.")
+    p.add_argument("suite", nargs="?", metavar="SUITE",
+                   help=f"built-in suite name or path to a suite .toml file (default: {DEFAULT_SUITE})")
+    p.add_argument("--junit", metavar="PATH", type=Path, help="write a JUnit XML report to PATH")
+    p.add_argument("--out", metavar="DIR", type=Path,
+                   help="folder for check.json and each case's outputs in DIR/<case>/ "
+                        "(default: runs/check/<suite name>)")
+    p.add_argument("--jobs", "-j", metavar="N", type=_jobs, default=1,
+                   help="run up to N cases at once in worker processes (default 1)")
+    p.add_argument("--rrd", action="store_true", help="also write each case's Rerun recording (slower)")
+    p.add_argument("--list", action="store_true", help="list the built-in suites and exit")
+
+
+def _jobs(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--jobs = {text!r}: expected a whole number >= 1") from None
+    if not 1 <= value <= 256:
+        raise argparse.ArgumentTypeError(f"--jobs = {text!r}: expected a whole number in [1, 256]")
+    return value
+
+
+def _add_tune(subparsers) -> None:
+    """`tune` (sims/tune.py)."""
+    from pathlib import Path
+
+    p = subparsers.add_parser(
+        "tune", help="search the suppression profile for the best weighted objective over scenarios",
+        description="Search the stiffness profile and the cancellation gain (bounds and objective weights "
+                    "in a tuning TOML file, docs/tuning.md) with differential evolution on batched closed "
+                    "loops; re-evaluate tuned vs default on held-out seeds. Writes DIR/tuning.csv, "
+                    "DIR/best.toml, DIR/tradeoff.rrd, DIR/tuning.json. Exit status: 0 done, 1 a run failed, "
+                    "2 bad input, 130 interrupted.")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="built-in names or scenario .toml paths")
+    p.add_argument("--budget", type=int, default=160, metavar="N",
+                   help="candidates to evaluate, each on every scenario and tuning seed (default 160)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default runs/tune)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="the optimiser's seed (default 0)")
+    p.add_argument("--tuning", type=Path, default=None, metavar="FILE",
+                   help="tuning TOML file (default: sims/tuning/default.toml)")
+    p.add_argument("--executor", choices=("local", "inline", "dask"), default="local",
+                   help="where candidates are evaluated (default local: one worker process per CPU, each "
+                        "running its share of a generation as one batch; inline: this process, one batch "
+                        "on every CPU; dask: a Dask distributed scheduler)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of --executor local (default: one per CPU)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address (--executor dask)")
+
+
+def _add_montecarlo(subparsers) -> None:
+    """`montecarlo` (sims/montecarlo.py)."""
+    from pathlib import Path
+
+    p = subparsers.add_parser(
+        "montecarlo", help="run a scenario many times with perturbed plant parameters; spread of the metrics",
+        description="Monte Carlo over plant uncertainty (docs/robustness.md): run i uses "
+                    "uncertainty.seed = FIRST + i; writes DIR/runs.csv and DIR/summary.json.")
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                   help="built-in scenario name or .toml path (default: the default built-in)")
+    p.add_argument("--runs", type=_positive_int, default=200, metavar="N", help="number of runs (default 200)")
+    p.add_argument("--jobs", type=_positive_int, default=2, metavar="J", help="worker processes (default 2)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default: runs/montecarlo-<scenario name>)")
+    p.add_argument("--first-draw", type=int, default=0, metavar="K", help="uncertainty seed of run 0")
+    p.add_argument("--vary-seed", action="store_true",
+                   help="also vary the scenario seed (tremor realisation, noise sequence) per run")
+    p.add_argument("--duration", metavar="S", type=_duration_s, help="override duration_s (seconds)")
+    p.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="extend", nargs="+", default=[],
+                   help="override a scenario key, e.g. --set uncertainty.friction=2")
+    p.add_argument("--png", type=Path, metavar="PATH",
+                   help="also draw the distributions as a PNG (matplotlib: pip install \"orthosim[plot]\")")
+
+
+def _positive_int(text: str) -> int:
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer")
+    return v
+
+
+def _add_bench(subparsers) -> None:
+    """`bench` (sims/perf.py)."""
+    from pathlib import Path
+
+    p = subparsers.add_parser(
+        "bench", help="print the performance table (plugin overhead, real-time factor, batch throughput)",
+        description="Measure, in one run on this machine, the benchmarks' speed figures: µs per mj_step with "
+                    "the plugin versus native motors, the real-time factor of a paper-fig4 run with and "
+                    "without recording, and batched closed-loop throughput versus physics only; print them "
+                    "as one table (each figure, its reference and their ratio). Default sizes take a few "
+                    "minutes; --quick under a minute.")
+    p.add_argument("--quick", action="store_true", help="short runs and small batches (noisier figures)")
+    p.add_argument("--json", metavar="PATH", type=Path, help="also write the table as JSON to PATH")
 
 
 def cmd_info(args: argparse.Namespace) -> int:

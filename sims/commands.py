@@ -16,45 +16,14 @@ message to stderr and no traceback; Ctrl-C stops the run without leaving files b
 
 from __future__ import annotations
 
-import argparse
-import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the parser is built in sims/cli.py
+    import argparse
 
 COMMANDS = ("run", "list")
-
-
-def add_subparsers(subparsers) -> None:
-    """Register `run` and `list` on the `orthosim` parser's subparsers."""
-    run = subparsers.add_parser(
-        "run", help="run a scenario (default: the default built-in) and write traces and metrics",
-        description="Run a scenario: a built-in name (see `orthosim list`) or a path to a TOML file.")
-    run.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                     help="built-in scenario name or path to a .toml file (default: the default built-in)")
-    run.add_argument("--out", metavar="DIR", type=Path,
-                     help="output folder for traces.csv and metrics.json (default: runs/<scenario name>)")
-    run.add_argument("--duration", metavar="S", type=_duration, help="override duration_s (seconds)")
-    run.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="extend", nargs="+",
-                     default=[], help="override a scenario key, e.g. --set reference.force.amplitude_n=10 "
-                                      "controller.type=smc (value: a TOML literal; put SCENARIO first)")
-    run.add_argument("--no-rrd", action="store_true",
-                     help="write no Rerun recording (DIR/recording.rrd)")
-    run.add_argument("--baseline", metavar="DIR",
-                     help="tremor scenarios: the orthosis-off run to compare against (a folder with "
-                          "traces.csv), or 'none'; default: run it (same scenario and seed, "
-                          "orthosis.mode = off) into DIR/baseline/")
-    subparsers.add_parser("list", help="list the built-in scenarios",
-                          description="List the built-in scenarios with their descriptions.")
-
-
-def _duration(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--duration = {text!r}: expected a number of seconds") from None
-    if not (math.isfinite(value) and 0 < value <= 3600):
-        raise argparse.ArgumentTypeError(f"--duration = {text!r}: expected a duration in (0, 3600] s")
-    return value
 
 
 def dispatch(args: argparse.Namespace) -> int:

@@ -26,7 +26,6 @@ Python: `run_montecarlo(scenario, runs, jobs=2, out_dir=None)` returns (rows, su
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import io
@@ -36,9 +35,12 @@ import sys
 import time
 import traceback
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from orthosim.sims.parallel import run_ordered
+
+if TYPE_CHECKING:  # the parser is built in sims/cli.py
+    import argparse
 
 #: Metrics summarised (those a run does not report are left out of its row).
 METRICS = (
@@ -260,40 +262,6 @@ def format_summary(summary: dict[str, Any]) -> str:
 # CLI
 
 
-def add_montecarlo_subcommand(subparsers) -> None:
-    """Register `montecarlo` on the `orthosim` parser's subparsers (dispatch: `cmd_montecarlo`)."""
-    from orthosim.sims.commands import _duration
-
-    p = subparsers.add_parser(
-        "montecarlo", help="run a scenario many times with perturbed plant parameters; spread of the metrics",
-        description="Monte Carlo over plant uncertainty (docs/robustness.md): run i uses "
-                    "uncertainty.seed = FIRST + i; writes DIR/runs.csv and DIR/summary.json.")
-    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                   help="built-in scenario name or .toml path (default: the default built-in)")
-    p.add_argument("--runs", type=_positive_int, default=200, metavar="N", help="number of runs (default 200)")
-    p.add_argument("--jobs", type=_positive_int, default=2, metavar="J", help="worker processes (default 2)")
-    p.add_argument("--out", type=Path, metavar="DIR",
-                   help="output folder (default: runs/montecarlo-<scenario name>)")
-    p.add_argument("--first-draw", type=int, default=0, metavar="K", help="uncertainty seed of run 0")
-    p.add_argument("--vary-seed", action="store_true",
-                   help="also vary the scenario seed (tremor realisation, noise sequence) per run")
-    p.add_argument("--duration", metavar="S", type=_duration, help="override duration_s (seconds)")
-    p.add_argument("--set", dest="overrides", metavar="KEY=VALUE", action="extend", nargs="+", default=[],
-                   help="override a scenario key, e.g. --set uncertainty.friction=2")
-    p.add_argument("--png", type=Path, metavar="PATH",
-                   help="also draw the distributions as a PNG (matplotlib: pip install \"orthosim[plot]\")")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer")
-    return v
-
-
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     from orthosim.sims.loop import RunError
     from orthosim.sims.scenario import ScenarioError, load_scenario
@@ -333,15 +301,3 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 
         print(f"  wrote {distributions_png(args.png, rows, summary)}")
     return 0 if summary["failures"] == 0 else 1
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m orthosim.sims.montecarlo …` until the lead wires `orthosim montecarlo` into cli.py."""
-    parser = argparse.ArgumentParser(prog="orthosim")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_montecarlo_subcommand(sub)
-    return cmd_montecarlo(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

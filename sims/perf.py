@@ -16,7 +16,6 @@ batch_throughput.py live here (those scripts are thin wrappers that print them a
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import functools
 import json
@@ -27,8 +26,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # the parser is built in sims/cli.py
+    import argparse
 
 # ----------------------------------------------------------------------------------------------------
 # Plugin versus native motor (benchmarks/plugin_overhead.py)
@@ -539,20 +542,6 @@ def write_json(report: dict, path: Path) -> Path:
     from orthosim.sims.traces import atomic_write_text
 
     return atomic_write_text(path, json.dumps(report, indent=2) + "\n")
-
-
-def add_bench_subcommand(subparsers) -> argparse.ArgumentParser:
-    """Register `bench` on the `orthosim` parser's subparsers."""
-    p = subparsers.add_parser(
-        "bench", help="print the performance table (plugin overhead, real-time factor, batch throughput)",
-        description="Measure, in one run on this machine, the benchmarks' speed figures: µs per mj_step with "
-                    "the plugin versus native motors, the real-time factor of a paper-fig4 run with and "
-                    "without recording, and batched closed-loop throughput versus physics only; print them "
-                    "as one table (each figure, its reference and their ratio). Default sizes take a few "
-                    "minutes; --quick under a minute.")
-    p.add_argument("--quick", action="store_true", help="short runs and small batches (noisier figures)")
-    p.add_argument("--json", metavar="PATH", type=Path, help="also write the table as JSON to PATH")
-    return p
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

@@ -22,7 +22,6 @@ reduction vs resistance vs air, Pareto front marked), tuning.json (the summary, 
 
 from __future__ import annotations
 
-import argparse
 import concurrent.futures
 import csv
 import json
@@ -33,9 +32,12 @@ import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # the parser is built in sims/cli.py
+    import argparse
 
 DEFAULT_TUNING = Path(__file__).resolve().parent / "tuning" / "default.toml"
 # metrics a weight may name (numeric entries of metrics.json for tremor scenarios)
@@ -743,32 +745,6 @@ def make_executor(kind: str, scheduler: str | None = None, workers: int | None =
     return Workers(client.get_executor(pure=False), nthreads, 1, lambda ok: client.close())
 
 
-def add_tune_subcommand(subparsers) -> argparse.ArgumentParser:
-    """Register `tune` on the `orthosim` parser's subparsers."""
-    p = subparsers.add_parser(
-        "tune", help="search the suppression profile for the best weighted objective over scenarios",
-        description="Search the stiffness profile and the cancellation gain (bounds and objective weights "
-                    "in a tuning TOML file, docs/tuning.md) with differential evolution on batched closed "
-                    "loops; re-evaluate tuned vs default on held-out seeds. Writes DIR/tuning.csv, "
-                    "DIR/best.toml, DIR/tradeoff.rrd, DIR/tuning.json. Exit status: 0 done, 1 a run failed, "
-                    "2 bad input, 130 interrupted.")
-    p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="built-in names or scenario .toml paths")
-    p.add_argument("--budget", type=int, default=160, metavar="N",
-                   help="candidates to evaluate, each on every scenario and tuning seed (default 160)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default runs/tune)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="the optimiser's seed (default 0)")
-    p.add_argument("--tuning", type=Path, default=None, metavar="FILE",
-                   help="tuning TOML file (default: sims/tuning/default.toml)")
-    p.add_argument("--executor", choices=("local", "inline", "dask"), default="local",
-                   help="where candidates are evaluated (default local: one worker process per CPU, each "
-                        "running its share of a generation as one batch; inline: this process, one batch "
-                        "on every CPU; dask: a Dask distributed scheduler)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes of --executor local (default: one per CPU)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address (--executor dask)")
-    return p
-
-
 def cmd_tune(args: argparse.Namespace) -> int:
     from orthosim.sims.loop import RunError
     from orthosim.sims.scenario import ScenarioError
@@ -804,5 +780,5 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["Evaluator", "InlineExecutor", "Tuning", "TuningError", "add_tune_subcommand", "cmd_tune",
+__all__ = ["Evaluator", "InlineExecutor", "Tuning", "TuningError", "cmd_tune",
            "evaluate_members", "load_tuning", "objective", "pareto_mask", "report", "tune"]

@@ -14,22 +14,24 @@ workflow's folder holding its pictures (e.g. `tradeoff.rrd`, `distributions.rrd`
 Exit status: 0 the viewer ran and exited normally, 1 the viewer failed, 2 bad input (missing, incomplete
 or unreadable recording; no display).
 
-The lead wires this in `sims/cli.py`: ``add_view_subcommand(sub)`` while building the parser, and
-``cmd_view(args)`` for ``args.command == "view"``.
+The parser is built in `sims/cli.py`; `cmd_view(args)` runs the command.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import subprocess
 import sys
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 from urllib.parse import quote
 
 from orthosim.sims.recording import PARTIAL_SUFFIX, RECORDING_FILENAME
+
+if TYPE_CHECKING:  # the parser is built in sims/cli.py
+    import argparse
 
 DEFAULT_WEB_PORT = 9090
 DEFAULT_GRPC_PORT = 9876
@@ -38,29 +40,6 @@ _MAGIC = b"RRF2"
 
 class ViewError(ValueError):
     """The path does not lead to a complete, readable recording (the message says why)."""
-
-
-def add_view_subcommand(subparsers) -> argparse.ArgumentParser:
-    """Add `view` to an argparse subparsers object; returns the new parser (its `func` is `cmd_view`)."""
-    p = subparsers.add_parser(
-        "view", help="open a run's Rerun recording in the viewer (or serve the web viewer)",
-        description="Open a Rerun recording: a .rrd file, a run folder containing recording.rrd, or a "
-                    "batch folder of recording-*.rrd files. On a machine without a display use "
-                    "--serve-web and open the printed URL in a browser.")
-    p.add_argument("path", metavar="PATH", help=".rrd file or run folder")
-    p.add_argument("--serve-web", action="store_true",
-                   help="serve the web viewer over HTTP instead of opening a window (headless machines)")
-    p.add_argument("--web-port", type=int, default=DEFAULT_WEB_PORT, metavar="PORT",
-                   help=f"HTTP port of the web viewer (default {DEFAULT_WEB_PORT})")
-    p.add_argument("--grpc-port", type=int, default=DEFAULT_GRPC_PORT, metavar="PORT",
-                   help=f"gRPC port the web page streams the recording from (default {DEFAULT_GRPC_PORT})")
-    p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
-                   help="address the web/gRPC servers listen on (default 127.0.0.1; 0.0.0.0 for all "
-                        "interfaces)")
-    p.add_argument("--print-command", action="store_true",
-                   help="print the rerun command that would run, and exit")
-    p.set_defaults(func=cmd_view)
-    return p
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -195,16 +174,3 @@ def cmd_view(args: argparse.Namespace) -> int:
         print(f"orthosim view: cannot start the Rerun viewer ({' '.join(cmd[:3])}): {exc}", file=sys.stderr)
         return 1
     return 0 if rc in (0, -2, 130) else 1
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Stand-alone entry (``python -m orthosim.sims.view PATH``) until the CLI wires `view`."""
-    parser = argparse.ArgumentParser(prog="orthosim")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_view_subcommand(sub)
-    args = parser.parse_args(["view", *(sys.argv[1:] if argv is None else argv)])
-    return cmd_view(args)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

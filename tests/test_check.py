@@ -1,8 +1,7 @@
 """`orthosim check`: suites, thresholds, table, JUnit XML, check.json, exit status 0 / 1 / 2 / 130.
 
-The command is driven through `orthosim.sims.check.main_for_tests` (the same parser and `cmd_check`
-that sims/cli.py wires in) or, for Ctrl-C and tracebacks, `python -m orthosim.sims.check` in a
-subprocess. Simulations are kept short (0.7 s of paper-fig4, ~0.5 s of wall time each)."""
+The command is driven through `orthosim.sims.cli.main(["check", ...])` in this process or, for Ctrl-C
+and tracebacks, `python -m orthosim.sims.cli check` in a subprocess. Simulations are kept short (0.7 s of paper-fig4, ~0.5 s of wall time each)."""
 
 from __future__ import annotations
 
@@ -17,10 +16,18 @@ from pathlib import Path
 
 import pytest
 
-from orthosim.sims import check
-from orthosim.sims.check import SuiteError, Threshold, load_suite, main_for_tests, parse_threshold
+from orthosim.sims import check, cli
+from orthosim.sims.check import SuiteError, Threshold, load_suite, parse_threshold
 
 SHORT = 0.7  # s: paper-fig4 with metrics.transient_s = 0.5 s
+
+
+def main_for_tests(argv: list[str]) -> int:
+    """`orthosim check ARGV...` in this process: its exit status (argparse's 2 for bad usage)."""
+    try:
+        return cli.main(["check", *argv])
+    except SystemExit as exc:
+        return int(exc.code or 0)
 
 
 def write_suite(folder: Path, text: str, name: str = "suite.toml") -> Path:
@@ -37,7 +44,7 @@ def junit_cases(path: Path) -> dict[str, ET.Element]:
 
 
 def run_check(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "orthosim.sims.check", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "orthosim.sims.cli", "check", *args], capture_output=True,
                           text=True, cwd=cwd, timeout=300)
 
 
@@ -297,7 +304,7 @@ def test_ctrl_c_writes_no_summary_and_no_junit(tmp_path):
                                          for i in range(3)))
     for jobs in ("2", "1"):
         out, junit = tmp_path / f"out{jobs}", tmp_path / f"junit{jobs}.xml"
-        p = subprocess.Popen([sys.executable, "-m", "orthosim.sims.check", str(path), "--jobs", jobs,
+        p = subprocess.Popen([sys.executable, "-m", "orthosim.sims.cli", "check", str(path), "--jobs", jobs,
                               "--out", str(out), "--junit", str(junit)], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True,
                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))

@@ -6,7 +6,6 @@ CLI gets HOME and the XDG folders pointed at a temporary directory (the CLI writ
 
 from __future__ import annotations
 
-import argparse
 import os
 import subprocess
 import sys
@@ -22,6 +21,7 @@ import pytest
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
+from orthosim.sims import cli  # noqa: E402
 from orthosim.sims import recording as R  # noqa: E402
 from orthosim.sims import view as V  # noqa: E402
 
@@ -573,10 +573,7 @@ def test_bench_model_poses_and_line_of_action(tmp_path, rerun_env):
 
 
 def run_view(argv: list[str], env: dict | None = None) -> tuple[int, str]:
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers(dest="command")
-    V.add_view_subcommand(sub)
-    args = parser.parse_args(["view", *argv])
+    args = cli._build_parser().parse_args(["view", *argv])
     import contextlib
     import io
 
@@ -587,7 +584,7 @@ def run_view(argv: list[str], env: dict | None = None) -> tuple[int, str]:
             os.environ.clear()
             os.environ.update(env)
         with contextlib.redirect_stderr(err):
-            rc = args.func(args)
+            rc = V.cmd_view(args)
     finally:
         os.environ.clear()
         os.environ.update(old)

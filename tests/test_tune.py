@@ -4,7 +4,6 @@ in-process result."""
 
 from __future__ import annotations
 
-import argparse
 import math
 
 import numpy as np
@@ -12,6 +11,7 @@ import pytest
 
 from orthosim.sims.api import run_scenario
 from orthosim.sims.scenario import ScenarioError, load_scenario
+from orthosim.sims import cli
 from orthosim.sims import tune as tune_mod
 
 SHORT = ["duration_s=0.9", "metrics.lock_on_s=0.4", "orthosis.torque.identify=false"]  # cancelling from t = 0
@@ -37,9 +37,7 @@ population = 5
 
 
 def _cli(argv):
-    p = argparse.ArgumentParser()
-    tune_mod.add_tune_subcommand(p.add_subparsers(dest="command"))
-    return tune_mod.cmd_tune(p.parse_args(["tune", *argv]))
+    return tune_mod.cmd_tune(cli._build_parser().parse_args(["tune", *argv]))
 
 
 def test_objective_is_made_of_orthosim_run_metrics():
