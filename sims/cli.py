@@ -58,6 +58,27 @@ def _build_parser() -> argparse.ArgumentParser:
 # what it uses, as `_build_parser` does (module docstring).
 
 
+def _number(convert, allowed: str, ok):
+    """An argparse `type=`: the text through `convert` (float, int), which `ok` must accept; the message
+    says what is `allowed`."""
+    def parse(text: str):
+        import argparse
+
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected {allowed}") from None
+        if not ok(value):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected {allowed}")
+        return value
+    return parse
+
+
+_duration_s = _number(float, "a duration in (0, 3600] s", lambda v: 0 < v <= 3600)  # NaN and inf fail too
+_count = _number(int, "a whole number >= 1", lambda v: v >= 1)
+_jobs = _number(int, "a whole number in [1, 256]", lambda v: 1 <= v <= 256)
+
+
 def _add_run_and_list(subparsers) -> None:
     """`run` and `list` (sims/commands.py)."""
     from pathlib import Path
@@ -81,19 +102,6 @@ def _add_run_and_list(subparsers) -> None:
                           "orthosis.mode = off) into DIR/baseline/")
     subparsers.add_parser("list", help="list the built-in scenarios",
                           description="List the built-in scenarios with their descriptions.")
-
-
-def _duration_s(text: str) -> float:
-    import argparse
-    import math
-
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--duration = {text!r}: expected a number of seconds") from None
-    if not (math.isfinite(value) and 0 < value <= 3600):
-        raise argparse.ArgumentTypeError(f"--duration = {text!r}: expected a duration in (0, 3600] s")
-    return value
 
 
 def _add_view(subparsers) -> None:
@@ -122,6 +130,7 @@ def _add_view(subparsers) -> None:
 def _add_check(subparsers) -> None:
     """`check` (sims/check.py)."""
     from pathlib import Path
+
     from orthosim.sims.check import DEFAULT_SUITE, builtin_suites
 
     p = subparsers.add_parser(
@@ -140,18 +149,6 @@ def _add_check(subparsers) -> None:
                    help="run up to N cases at once in worker processes (default 1)")
     p.add_argument("--rrd", action="store_true", help="also write each case's Rerun recording (slower)")
     p.add_argument("--list", action="store_true", help="list the built-in suites and exit")
-
-
-def _jobs(text: str) -> int:
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--jobs = {text!r}: expected a whole number >= 1") from None
-    if not 1 <= value <= 256:
-        raise argparse.ArgumentTypeError(f"--jobs = {text!r}: expected a whole number in [1, 256]")
-    return value
 
 
 def _add_tune(subparsers) -> None:
@@ -191,8 +188,8 @@ def _add_montecarlo(subparsers) -> None:
                     "uncertainty.seed = FIRST + i; writes DIR/runs.csv and DIR/summary.json.")
     p.add_argument("scenario", nargs="?", metavar="SCENARIO",
                    help="built-in scenario name or .toml path (default: the default built-in)")
-    p.add_argument("--runs", type=_positive_int, default=200, metavar="N", help="number of runs (default 200)")
-    p.add_argument("--jobs", type=_positive_int, default=2, metavar="J", help="worker processes (default 2)")
+    p.add_argument("--runs", type=_count, default=200, metavar="N", help="number of runs (default 200)")
+    p.add_argument("--jobs", type=_count, default=2, metavar="J", help="worker processes (default 2)")
     p.add_argument("--out", type=Path, metavar="DIR",
                    help="output folder (default: runs/montecarlo-<scenario name>)")
     p.add_argument("--first-draw", type=int, default=0, metavar="K", help="uncertainty seed of run 0")
@@ -203,18 +200,6 @@ def _add_montecarlo(subparsers) -> None:
                    help="override a scenario key, e.g. --set uncertainty.friction=2")
     p.add_argument("--png", type=Path, metavar="PATH",
                    help="also draw the distributions as a PNG (matplotlib: pip install \"orthosim[plot]\")")
-
-
-def _positive_int(text: str) -> int:
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer")
-    return v
 
 
 def _add_bench(subparsers) -> None:

@@ -86,7 +86,8 @@ def test_a_perturbed_run_reports_its_draw():
 def test_montecarlo_writes_per_run_rows_and_a_summary(tmp_path):
     import json
 
-    from orthosim.sims.montecarlo import main, run_montecarlo
+    from orthosim.sims.cli import main
+    from orthosim.sims.montecarlo import run_montecarlo
 
     s = dataclasses.replace(scenario(), duration_s=0.6, settle_s=0.05, transient_s=0.2, checks=())
     rows, summary = run_montecarlo(s, 3, jobs=1, out_dir=tmp_path / "mc")
