@@ -412,6 +412,7 @@ class TorqueCanceller:
                   "bias_reference_nm2": o.bias_reference_nm ** 2,
                   "bias_hold_decay": math.exp(-2.0 * self.dt_s / _BIAS_HOLD_S)}
         self._consts = np.array([consts[k] for k in _CONSTANTS])
+        self._saturation_keep = math.exp(-self.dt_s / _SATURATION_WINDOW_S)  # per tick, `_stop_runaways`
         self._hp = np.array(_butterworth2(o.highpass_hz, self.dt_s, True))
         self._slow_cf = np.array(_butterworth2(_SLOW_HZ, self.dt_s, False))
         # the command's 2nd-order low-pass and high-pass, each where its corner is set
@@ -561,8 +562,8 @@ class TorqueCanceller:
         fraction = self.options.saturation_stop_fraction
         if not fraction:
             return
-        keep = math.exp(-self.dt_s / _SATURATION_WINDOW_S)
         at_bound = cancel & (np.abs(force) >= self.options.max_force_n)
+        keep = self._saturation_keep
         self._saturated = keep * self._saturated + (1.0 - keep) * at_bound
         self.stopped_s = np.where(np.isnan(self.stopped_s) & (self._saturated > fraction), self._time_s,
                                   self.stopped_s)
