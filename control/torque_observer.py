@@ -14,8 +14,8 @@ Per tick, over a batch of B members (one compiled kernel each half):
    low-pass at `dob_bandwidth_hz` (Q·Ẑ is proper: the filter's own states give Q s θ and Q s² θ, so
    nothing is differentiated numerically). The tremor estimators (band-pass, WFLC, BMFLC) run on dQ and
    give the tremor frequency f̂; their `tremor` output is mapped back through Q's exact discrete response.
-2. **Harmonic disturbance observer** (Kalman filter): θ and τo high-passed by the same 2nd-order
-   Butterworth at `highpass_hz` (removes posture, gravity and voluntary torques below the band; the
+2. **Harmonic disturbance observer** (Kalman filter): θ and τo high-passed by the same Butterworth at
+   `highpass_hz`, 2nd or 4th order (removes posture, gravity and voluntary torques below the band; the
    relation θh = (dh + τh)/Z holds for the filtered signals), state [θh, θ̇h, b, p1, q1, …, pM, qM]:
 
        [θh, θ̇h]⁺ = Φ [θh, θ̇h] + Γ (τh + b + Σ p_r)     (Z discretised exactly, torque held over a tick)
@@ -34,8 +34,8 @@ Per tick, over a batch of B members (one compiled kernel each half):
    rate state: a phasor that grows and turns as e^{(σ + jδω)t} passes a filter G as G(r ω̂ + δω − jσ)
    does, so the filters' delay of the tremor's envelope is compensated with its phase), and α_r the rest
    of the actuator's response at r f̂ — pressure loop, valve and any delay — learnt online by normalised LMS from the measured force against the commanded phasors
-   (initial 1, |α_r| kept in 0.7–1.5 and |arg α_r| ≤ 45°). Nothing is cancelled before a member's first
-   identification window has closed.
+   (initial 1, |α_r| kept in 0.7–1.5 and |arg α_r| ≤ 45°). Nothing is cancelled before a member's wrist
+   is identified.
    Learning Â_r closes the error-driven loop: a residual at r f̂ means the force misses the command
    there, and Â_r moves until it does not (docs/tremor.md, "Why the loop is stable").
 
@@ -73,6 +73,7 @@ class TorqueOptions:
 
     dob_bandwidth_hz: float = 30.0  # Q of the estimators' torque signal
     highpass_hz: float = 1.5  # the observer's high-pass (voluntary torques below)
+    highpass_order: int = 2  # … a Butterworth biquad (2) or two in cascade (4)
     harmonics: int = 2  # harmonics of f̂ in the internal model (1 … 3)
     harmonic_noise_per_sqrt_s: float = 1.0  # random-walk intensity of each phasor, relative to its amplitude
     harmonic_rate_noise: float = 100.0  # random-walk intensity of each phasor's rate, relative, 1/s^1.5
@@ -128,7 +129,9 @@ class TorqueOptions:
                                          "pressure_margin_pa", "wrist_damping_nm_s_rad", "wrist_stiffness_nm_rad",
                                          "interface_stiffness_nm_rad", "interface_damping_nm_s_rad", "interface_uncertainty",
                                          "max_interface_ratio", "saturation_stop_fraction"),
-                            integers=(("harmonics", 1, _MAX_HARMONICS),))
+                            integers=(("harmonics", 1, _MAX_HARMONICS), ("highpass_order", 2, 4)))
+        if self.highpass_order not in (2, 4):
+            raise ValueError(f"orthosis.torque option 'highpass_order' = {self.highpass_order!r}: expected 2 or 4")
         if not self.saturation_stop_fraction <= 1.0:
             raise ValueError(f"orthosis.torque option 'saturation_stop_fraction' = {self.saturation_stop_fraction!r}: "
                              "expected a value in [0, 1] (0: never stop)")
@@ -212,7 +215,7 @@ def _biquad(cf, z, i, b, x, first):
 #: Indices of the constants array of the kernels (`TorqueCanceller._consts`).
 _CONSTANTS = ("area_a_m2", "area_b_m2", "atm_pa", "position_var_m2", "dt_s", "gain", "learning_rate",
               "min_w", "max_w", "initial_w", "max_force_n", "bias_var", "harmonic_var", "velocity_var", "harmonic_floor",
-              "rate_var", "bias_reference_nm2", "bias_hold_decay")
+              "rate_var", "bias_reference_nm2", "bias_hold_decay", "highpass_stages")
 
 
 @_k.jit
@@ -252,8 +255,12 @@ def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, soft, sof
             qz[b, k + 1] = phi_q[1, 0] * x0 + phi_q[1, 1] * x1 + gam_q[1] * u
         # the observer's high-passed inputs, and the Kalman measurement update with θh
         yh = _biquad(hpc, hpz, 0, b, th, first)
+        th_tq = _biquad(hpc, hpz, 1, b, tq, first)
+        if c[18] > 1.0:  # the 4th order: the biquad twice
+            yh = _biquad(hpc, hpz, 6, b, yh, first)
+            th_tq = _biquad(hpc, hpz, 7, b, th_tq, first)
         theta_h[b] = yh
-        tau_h[b] = _biquad(hpc, hpz, 1, b, tq, first)
+        tau_h[b] = th_tq
         # σθ = σx / r, and through a soft interface the deformation model's error (soft[b, 3]·r², rad²)
         sden = p[b, 0, 0] + position_var / np.maximum(arm[b] * arm[b], 1e-8) + soft[b, 3] * arm[b] * arm[b]
         innov = yh - s[b, 0]
@@ -299,6 +306,8 @@ def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, pro
                 rate = complex(np.minimum(np.maximum(rate.real, -lim), lim), np.minimum(np.maximum(rate.imag, -lim), lim))
             wr = ((r + 1) * w + rate.imag - 1j * rate.real) * dt
             h = _biquad_response(hpc, wr)
+            if c[18] > 1.0:
+                h = h * h
             d = x / h
             d_total += d.real
             if r == 0:
@@ -410,7 +419,8 @@ class TorqueCanceller:
                   "harmonic_var": o.harmonic_noise_per_sqrt_s ** 2, "harmonic_floor": o.harmonic_noise_floor_nm,
                   "rate_var": o.harmonic_rate_noise ** 2, "velocity_var": o.velocity_noise_rad_s ** 2,
                   "bias_reference_nm2": o.bias_reference_nm ** 2,
-                  "bias_hold_decay": math.exp(-2.0 * self.dt_s / _BIAS_HOLD_S)}
+                  "bias_hold_decay": math.exp(-2.0 * self.dt_s / _BIAS_HOLD_S),
+                  "highpass_stages": o.highpass_order // 2}
         self._consts = np.array([consts[k] for k in _CONSTANTS])
         self._saturation_keep = math.exp(-self.dt_s / _SATURATION_WINDOW_S)  # per tick, `_stop_runaways`
         self._hp = np.array(_butterworth2(o.highpass_hz, self.dt_s, True))
@@ -469,7 +479,7 @@ class TorqueCanceller:
             self.identifier.reset(b)
         self._qz = np.zeros((b, 4))
         self._cmd_z = np.zeros((b, len(self._cmd_sos), 2))
-        self._hpz = np.zeros((b, 6, 2))
+        self._hpz = np.zeros((b, 8, 2))
         self._slow = np.zeros(b)
         self._s = np.zeros((b, n))
         p0 = np.zeros((n, n))
@@ -539,9 +549,9 @@ class TorqueCanceller:
         ident = self.identifier
         probe = self._zero if ident is None else ident.probe_force(self._time_s, f)
         probe = _k.as_batch(probe, (self.batch_size,), "probe")
-        # no cancellation during the first window; then on the identified wrist, or on the prior while a
-        # member probes again
-        cancel = self._cancel_always if ident is None else ident.first_done & ~ident.too_soft
+        # cancellation on an identified wrist only: a loop closed on the prior, which can be far from the
+        # wearer, can run away and spoils the next probe window
+        cancel = self._cancel_always if ident is None else ident.accepted & ~ident.too_soft
         if self.interface[:, 0].any():  # not through an interface too soft to cancel through (docs/tremor.md)
             cancel = cancel & (self.interface_ratio(f) <= self.options.max_interface_ratio)
         cancel = cancel & np.isnan(self.stopped_s)

@@ -70,14 +70,15 @@ def choose_probes(tremor_hz, count: int, min_probe_hz: float, default_hz: float 
     return (skip[:, None] + np.arange(count)[None, :] + 0.5) * f0[:, None]
 
 
-def fit_impedance(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray | None = None):
+def fit_impedance(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray | None = None, stiffness=None):
     """(I, c, k, residual) (each (B,)) fitting Z(f) = k − I ω² + j c ω to complex z (B, P) at frequency_hz
     (B, P), each equation scaled by 1/|z| (least squares on relative errors), over the probes where `use`
     (B, P) bool (default all); `residual` is the RMS relative misfit |Z_fit − z|/|z| over them (inf with
-    fewer than 2)."""
+    fewer than 2). Where `stiffness` (B,) is finite, k is that value and only I and c are fitted."""
     w = 2 * np.pi * np.asarray(frequency_hz, dtype=float)
     z = np.asarray(z, dtype=complex)
     use = np.ones(z.shape, dtype=bool) if use is None else np.asarray(use, dtype=bool)
+    fixed = np.full(z.shape[0], np.nan) if stiffness is None else np.broadcast_to(stiffness, z.shape[:1])
     out = np.full((z.shape[0], 4), np.nan)
     out[:, 3] = np.inf
     for b in range(z.shape[0]):
@@ -89,6 +90,13 @@ def fit_impedance(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray | Non
         rows_im = np.c_[np.zeros_like(wb), wb, np.zeros_like(wb)] * scale[:, None]
         a = np.vstack([rows_re, rows_im])
         y = np.r_[zb.real * scale, zb.imag * scale]
+        if np.isfinite(fixed[b]):
+            y = y - a[:, 2] * fixed[b]
+            out[b, :2] = np.linalg.lstsq(a[:, :2], y, rcond=None)[0]
+            out[b, 2] = 0.0
+            out[b, 3] = math.sqrt(np.sum((a[:, :2] @ out[b, :2] - y) ** 2) / len(wb))
+            out[b, 2] = fixed[b]
+            continue
         out[b, :3] = np.linalg.lstsq(a, y, rcond=None)[0]
         out[b, 3] = math.sqrt(np.sum((a @ out[b, :3] - y) ** 2) / len(wb))
     return out[:, 0], out[:, 1], out[:, 2], out[:, 3]
@@ -131,15 +139,15 @@ def fit_series(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray, prior) 
     return out
 
 
-def robust_fit(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray | None = None):
+def robust_fit(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray | None = None, stiffness=None):
     """`fit_impedance` on the probes in `use` and on each set that leaves one of them out (a probe the
     tremor fell on), per member the fit with the least residual; with 3 probes or fewer, all of them."""
     use = np.ones(z.shape, dtype=bool) if use is None else np.asarray(use, dtype=bool)
-    best = np.stack(fit_impedance(frequency_hz, z, use), axis=1)
+    best = np.stack(fit_impedance(frequency_hz, z, use, stiffness), axis=1)
     for drop in range(z.shape[1]):
         keep = use.copy()
         keep[:, drop] = False
-        fit = np.stack(fit_impedance(frequency_hz, z, keep), axis=1)
+        fit = np.stack(fit_impedance(frequency_hz, z, keep, stiffness), axis=1)
         better = (use.sum(axis=1) > 3) & use[:, drop] & (fit[:, 3] < best[:, 3])
         best[better] = fit[better]
     return best[:, 0], best[:, 1], best[:, 2], best[:, 3]
@@ -173,7 +181,8 @@ class ProbeIdentifier:
     """The calibration probe and its lock-in for B members (module docstring), in windows of
     `duration_s` back to back from `start_s`, up to `attempts` of them. A member's fit is accepted when
     it is physical (I, c, k > 0), within a factor `prior_factor` of the prior and fits its probes to
-    `max_residual` (a probe that the tremor drifted onto does not fit the others); a member that is not
+    `max_residual` (a probe that the tremor drifted onto does not fit the others), k fitted only when a
+    probe clear of the tremor lies below the resonance (else the prior's); a member that is not
     accepted probes again in the next window, at frequencies chosen from the f̂ of then.
 
     Per tick: `probe_force(t_s, tremor_hz)` (B,) to add to the command, then `observe(t_s, theta_rad,
@@ -220,11 +229,6 @@ class ProbeIdentifier:
     def settled(self) -> np.ndarray:
         """(B,): accepted, or out of attempts."""
         return ~self.searching | ((self.attempts >= self.options.attempts) & ~self._open)
-
-    @property
-    def first_done(self) -> np.ndarray:
-        """(B,): the member's first window has closed."""
-        return (self.attempts > 1) | ((self.attempts == 1) & ~self._open)
 
     @property
     def active(self) -> bool:
@@ -283,7 +287,11 @@ class ProbeIdentifier:
         use = clear_of_tremor(self.frequency_hz, probe_rad, self._f_end, tremor_rad(), self.options.duration_s,
                               self.options.max_leak)
         self.used = np.where(closing[:, None], use, self.used)
-        i, c, kk, res = robust_fit(self.frequency_hz, z, use & closing[:, None])
+        # k is measured where it dominates, below the resonance (Re Z > 0); from probes above it only I and
+        # c are, and k is the prior's (there it is the small difference of two large terms)
+        below = np.any(use & (z.real > 0), axis=1)
+        i, c, kk, res = robust_fit(self.frequency_hz, z, use & closing[:, None],
+                                   np.where(below, np.nan, self.prior[2]))
         lo, hi = self.prior / self.options.prior_factor, self.prior * self.options.prior_factor
         fit = np.stack([i, c, kk], axis=1)
         new = (closing & np.all((fit > lo) & (fit < hi), axis=1)  # (NaN: too few probes clear)

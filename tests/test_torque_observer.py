@@ -13,6 +13,7 @@ import scipy.linalg
 import scipy.signal as sps
 
 from orthosim.actuator import PneumaticParams
+from orthosim.control import wrist_identification
 from orthosim.control.torque_observer import TorqueCanceller, TorqueOptions, WristModel
 from orthosim.control.wrist_identification import (choose_probes, clear_of_tremor, fit_impedance, hann_leakage,
                                                    robust_fit)
@@ -101,12 +102,15 @@ def _rel_error(t, est, truth):
     return math.sqrt(np.mean(e[w] ** 2) / np.mean(x[w] ** 2))
 
 
-def test_observer_recovers_a_known_tremor_torque_under_an_arbitrary_force(params):
+@pytest.mark.parametrize("order", [2, 4])
+def test_observer_recovers_a_known_tremor_torque_under_an_arbitrary_force(params, order):
+    """Either order of the observer's high-pass (its response is compensated exactly)."""
     t, tremor, force = _signals()
-    est, _ = _wrist_run(params, _observer(params), tremor, force)
-    assert _rel_error(t, est, tremor) < 0.03  # measured 0.6 %
+    options = TorqueOptions(identify=False, highpass_order=order)
+    est, _ = _wrist_run(params, _observer(params, options=options), tremor, force)
+    assert _rel_error(t, est, tremor) < 0.03  # measured 0.6 % (2nd order)
     # the orthosis's own force is subtracted: another force leaves the estimate the tremor's
-    other, _ = _wrist_run(params, _observer(params), tremor, -2.0 * force)
+    other, _ = _wrist_run(params, _observer(params, options=options), tremor, -2.0 * force)
     assert _rel_error(t, other, tremor) < 0.03
 
 
@@ -239,7 +243,8 @@ def test_signal_response_is_the_low_pass(params):
 @pytest.mark.parametrize("field, value", [("harmonics", 0), ("harmonics", 4), ("dob_bandwidth_hz", 0.0),
                                           ("learning_rate", 1.5), ("gain", 3.0), ("max_frequency_hz", 2.0),
                                           ("wrist_inertia_kg_m2", -1.0), ("bias_reference_nm", 0.0),
-                                          ("saturation_stop_fraction", 1.5), ("saturation_stop_fraction", -0.1)])
+                                          ("saturation_stop_fraction", 1.5), ("saturation_stop_fraction", -0.1),
+                                          ("highpass_order", 3), ("highpass_order", 6)])
 def test_bad_options_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         TorqueOptions(**{field: value})
@@ -289,10 +294,10 @@ def test_the_fit_leaves_out_a_probe_the_tremor_fell_on():
         [WRIST.inertia_kg_m2, WRIST.damping_nm_s_rad, WRIST.stiffness_nm_rad], rel=1e-9)
 
 
-def test_a_rejected_fit_probes_again_and_cancellation_waits_for_the_first_window(params):
+def test_a_rejected_fit_probes_again_and_cancellation_waits_for_the_identification(params):
     """A member whose first window does not fit (its impedance corrupted by hand) probes again in the next
-    window and is accepted there; nothing is cancelled during the first window, and the prior is used
-    while the member probes again."""
+    window and is accepted there; nothing is cancelled before (the probe alone is applied in both
+    windows), then the cancellation starts on the identified wrist."""
     o = TorqueOptions(identify=True, identify_start_s=0.1, identify_duration_s=1.0)
     can = TorqueCanceller(o, params, DT, WRIST, POSITION_NOISE_M, 1)
     ident = can.identifier
@@ -308,12 +313,35 @@ def test_a_rejected_fit_probes_again_and_cancellation_waits_for_the_first_window
 
     ident.observe = first_window_corrupted
     _, applied = _wrist_run(params, can, tremor)
-    first = (t >= 0.1) & (t < 1.1)
+    windows = (t >= 0.1) & (t < 2.1)
     probe_only = np.array([ident.options.probe_force_n * 4])
-    assert np.all(np.abs(applied[first]) <= probe_only + 1e-9)  # the first window: the probe, no cancellation
+    assert np.all(np.abs(applied[windows]) <= probe_only + 1e-9)  # both windows: the probe, no cancellation
+    assert np.max(np.abs(applied[t >= 2.1])) > probe_only  # then the cancellation
     assert ident.attempts[0] == 2 and bool(ident.accepted[0])
     assert can.wrist[0] == pytest.approx([WRIST.inertia_kg_m2, WRIST.damping_nm_s_rad, WRIST.stiffness_nm_rad],
                                          rel=0.10)
+
+
+def test_above_the_resonance_the_fit_takes_k_from_the_prior(params, monkeypatch):
+    """With only probes above the wrist's resonance usable (the lowest, at 3.5 Hz, marked spoiled), k is
+    the prior's (there it is the small difference of I ω² and Re Z) and I and c are fitted: within 10 %
+    with a prior k 30 % off."""
+    real = wrist_identification.clear_of_tremor
+
+    def lowest_spoiled(*args):
+        use = real(*args)
+        use[:, 0] = False
+        return use
+
+    monkeypatch.setattr(wrist_identification, "clear_of_tremor", lowest_spoiled)
+    _, tremor, _ = _signals(duration_s=2.5)
+    i, c, k = WRIST.inertia_kg_m2, WRIST.damping_nm_s_rad, WRIST.stiffness_nm_rad
+    can = _observer(params, WristModel(i * 1.5, c * 0.6, k * 1.3), TorqueOptions(identify=True, gain=0.0))
+    _wrist_run(params, can, tremor, seed=3)
+    ident = can.identifier
+    assert bool(ident.accepted[0]) and ident.frequency_hz[0, 1] > 1.5 * math.sqrt(k / i) / (2 * math.pi)
+    assert can.wrist[0, 2] == k * 1.3
+    assert can.wrist[0, :2] == pytest.approx([i, c], rel=0.10)
 
 
 def _band_amplitude(t, x, f_hz):
