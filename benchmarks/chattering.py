@@ -2,7 +2,7 @@
 the valve command, the spool and the force, for the backstepping-SMC and the valve-blind SMC, each with
 the same sampling budget over all of its gains, at 5 Hz and 20 Hz, under nine conditions.
 
-Every run is paper-fig4 (8 N at `--frequencies`, Kd = 1.10 ± 0.15 N/mm, piston held, default sensor
+Every run is paper-fig4 in the ideal world (8 N at `--frequencies`, Kd = 1.10 ± 0.15 N/mm, piston held, default sensor
 noise, seed 1), `--duration` s after the 0.2 s settle, metrics after 0.5 s. Per controller, condition
 and frequency the same `--samples` gain sets: the defaults plus a Latin-hypercube sample (seeded, the
 same points under every condition), log-uniform over `SPACES`:
@@ -144,7 +144,7 @@ def _bench_params():
     from orthosim.sims.loop import build_model
     from orthosim.sims.scenario import load_scenario
 
-    return PneumaticParams.from_model(build_model(load_scenario("paper-fig4")), 0)
+    return PneumaticParams.from_model(build_model(load_scenario("paper-fig4", ["world=ideal"])), 0)
 
 
 def evaluate(task: tuple) -> dict[str, float]:
@@ -155,7 +155,7 @@ def evaluate(task: tuple) -> dict[str, float]:
 
     kind, gains, cond_name, frequency_hz, duration_s = task
     cond = CONDITIONS[cond_name]
-    overrides = [f"reference.force.frequency_hz={frequency_hz!r}", f"controller.type={kind}",
+    overrides = ["world=ideal", f"reference.force.frequency_hz={frequency_hz!r}", f"controller.type={kind}",
                  *(f"controller.{k}={v!r}" for k, v in gains.items()), *cond.overrides]
     scenario = load_scenario("paper-fig4", overrides)
     plant_tau = float(dict(scenario.plant).get("valve_tau", _bench_params().valve.valve_tau))

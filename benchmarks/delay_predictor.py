@@ -21,14 +21,16 @@ import numpy as np
 
 DELAYS = (1, 2, 4, 10)
 BANDS_HZ = ((0.0, 20.0), (20.0, 200.0), (55.0, 90.0))
-TREMOR_CASES = (("no delay", []), ("1 tick, no predictor", ["controller.delay_ticks=1", "controller.predict_ticks=0"]),
-                ("1 tick, predictor", ["controller.delay_ticks=1"]))
+IDEAL = ["world=ideal"]  # the delay alone, on the ideal world (the built-ins are realistic)
+TREMOR_CASES = (("no delay", IDEAL),
+                ("1 tick, no predictor", IDEAL + ["controller.delay_ticks=1", "controller.predict_ticks=0"]),
+                ("1 tick, predictor", IDEAL + ["controller.delay_ticks=1"]))
 
 
 def _error_pct(overrides):
     from orthosim.sims.api import run_scenario
 
-    return run_scenario("paper-fig4", overrides=overrides, rrd=False).metrics["force_rms_error_pct"]
+    return run_scenario("paper-fig4", overrides=IDEAL + list(overrides), rrd=False).metrics["force_rms_error_pct"]
 
 
 def bench_table() -> str:

@@ -36,7 +36,7 @@ from orthosim.sims.scenario import load_scenario
 
 PROBES_HZ = np.arange(3.0, 14.0, 1.5)
 TREMOR_HZ = (6.0, 12.0)
-QUIET = ["sensors.position_noise_m=0", "sensors.position_quantum_m=0", "sensors.pressure_noise_pa=0",
+QUIET = ["world=ideal", "sensors.position_noise_m=0", "sensors.position_quantum_m=0", "sensors.pressure_noise_pa=0",
          "sensors.pressure_quantum_pa=0", "tremor.drift_sigma_hz=0", "tremor.modulation_sigma=0"]
 PROBE = ["tremor.amplitude_nm=1e-6", "orthosis.torque.gain=0.0", f"orthosis.torque.identify_probes={len(PROBES_HZ)}",
          "orthosis.torque.identify_duration_s=2.4", "orthosis.torque.identify_settle_max_s=0.0",

@@ -2,7 +2,8 @@
 (Fd, Kd) constant, 0.5–100 Hz, against Kd (eq. 10, isothermal) and the polytropic air spring.
 
 The load servo (models/bench.xml) imposes a small sinusoidal piston motion (`load.mode = "sine"`) on
-paper-fig4 with both references held at their means (Fd = 0 N, Kd = 1.10 N/mm by default). From the
+paper-fig4 in the ideal world (the bench plant as built) with both references held at their means (Fd = 0 N,
+Kd = 1.10 N/mm by default). From the
 fundamentals of the true force (`force_n`, eq. 5 on the true pressures) and the true piston position over
 whole periods after the transient, K(f) = −F̂/X̂ (`sims.metrics.dynamic_stiffness`). Compared with
 
@@ -51,7 +52,7 @@ def measure(frequency_hz: float, amplitude_m: float, overrides=(), periods: int 
     window_s = max(periods / frequency_hz, min_window_s)
     result = run_scenario(
         "paper-fig4", rrd=False, duration_s=TRANSIENT_S + window_s,
-        overrides=["reference.force.amplitude_n=0", "reference.stiffness.amplitude_n_per_mm=0",
+        overrides=["world=ideal", "reference.force.amplitude_n=0", "reference.stiffness.amplitude_n_per_mm=0",
                    "load.mode=sine", f"load.amplitude_m={amplitude_m!r}", f"load.frequency_hz={frequency_hz!r}",
                    f"metrics.transient_s={TRANSIENT_S!r}", *overrides])
     tr = result.traces

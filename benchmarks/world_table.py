@@ -58,13 +58,14 @@ def parts() -> list[tuple[str, list[str]]]:
     def keys(*names):
         return [f"uncertainty.{k}={unc.REALISTIC_RANGES[k]}" for k in names]
 
-    delay = [f"controller.delay_ticks={unc.REALISTIC_DELAY_TICKS}"]
-    return [("ideal", []), (f"delay {unc.REALISTIC_DELAY_TICKS} tick", delay),
+    ideal = ["world=ideal"]  # each part on the ideal world (the built-ins are realistic)
+    delay = ideal + [f"controller.delay_ticks={unc.REALISTIC_DELAY_TICKS}"]
+    return [("ideal", ideal), (f"delay {unc.REALISTIC_DELAY_TICKS} tick", delay),
             (f"delay {unc.REALISTIC_DELAY_TICKS} tick, no predictor", delay + [NO_PREDICTOR]),
-            ("valves", keys("valve_tau", "valve_area", "valve_dead_zone")),
-            ("sensor offsets and drift", keys("pressure_offset_pa", "pressure_drift_pa_s")),
-            ("valve null leak", [f"plant.{k}={v}" for k, v in unc.REALISTIC_PLANT.items()]),
-            ("wearer", [f"uncertainty.{k}={unc.REALISTIC_WEARER}" for k in unc.WEARER_KEYS]),
+            ("valves", ideal + keys("valve_tau", "valve_area", "valve_dead_zone")),
+            ("sensor offsets and drift", ideal + keys("pressure_offset_pa", "pressure_drift_pa_s")),
+            ("valve null leak", ideal + [f"plant.{k}={v}" for k, v in unc.REALISTIC_PLANT.items()]),
+            ("wearer", ideal + [f"uncertainty.{k}={unc.REALISTIC_WEARER}" for k in unc.WEARER_KEYS]),
             ("realistic", ["world=realistic"]), ("realistic, no predictor", ["world=realistic", NO_PREDICTOR])]
 
 

@@ -327,7 +327,8 @@ def batch_setup(duration_s: float, timestep_s: float | None = None):
     from orthosim.sims.loop import build_model, steps_per_tick, tick_times
     from orthosim.sims.scenario import load_scenario
 
-    overrides = [f"duration_s={duration_s}", f"metrics.lock_on_s={min(2.0, duration_s / 2)}"]
+    # one model serves every member: the ideal world (the realistic one draws a model per seed)
+    overrides = ["world=ideal", f"duration_s={duration_s}", f"metrics.lock_on_s={min(2.0, duration_s / 2)}"]
     if timestep_s is not None:
         overrides.append(f"physics.timestep_s={timestep_s!r}")
     base = load_scenario("tremor-severe", overrides)

@@ -45,7 +45,8 @@ class PassThroughSensors:
 
 
 def short(name="paper-fig4", duration=0.05, settle=0.01, *overrides):
-    s = load_scenario(name, list(overrides))
+    """The built-in shortened, in the ideal world (the model exactly as built, no delay unless asked)."""
+    s = load_scenario(name, ["world=ideal", *overrides])
     return dataclasses.replace(s, duration_s=duration, settle_s=settle, transient_s=0.0)
 
 

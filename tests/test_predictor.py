@@ -62,7 +62,7 @@ def test_the_predicted_pressure_is_the_models_ode_integrated_exactly(chamber, p0
 
 
 def _bench(*overrides):
-    return run_scenario("paper-fig4", overrides=["duration_s=1.0", *overrides], rrd=False).metrics
+    return run_scenario("paper-fig4", overrides=["world=ideal", "duration_s=1.0", *overrides], rrd=False).metrics
 
 
 def test_the_predictor_restores_the_bench_tracking_with_a_delay():
@@ -88,13 +88,15 @@ def test_the_predictor_restores_the_tremor_loops_force_tracking_with_a_delay():
 def test_the_predictor_follows_the_delay_and_does_nothing_without_one():
     """`predict_ticks` defaults to `controller.delay_ticks`; with no delay the run is the one with the
     predictor off (and that path is the golden sequences' of tests/test_fast_path.py)."""
-    assert load_scenario("paper-fig4").controller.make_options["predict_ticks"] == 0
+    assert load_scenario("paper-fig4").controller.make_options["predict_ticks"] == 1  # the realistic world's tick
+    assert load_scenario("paper-fig4", ["world=ideal"]).controller.make_options["predict_ticks"] == 0
     assert load_scenario("paper-fig4", ["controller.delay_ticks=3"]).controller.make_options["predict_ticks"] == 3
     assert load_scenario("paper-fig4", ["controller.delay_ticks=3", "controller.predict_ticks=1"]
                          ).controller.make_options["predict_ticks"] == 1
     assert "predict_ticks" not in load_scenario("paper-fig4", ["controller.type=smc"]).controller.make_options
-    plain = simulation_traces(simulate(load_scenario("paper-fig4", ["duration_s=0.6"])))
-    off = simulation_traces(simulate(load_scenario("paper-fig4", ["duration_s=0.6", "controller.predict_ticks=0"])))
+    plain = simulation_traces(simulate(load_scenario("paper-fig4", ["world=ideal", "duration_s=0.6"])))
+    off = simulation_traces(simulate(load_scenario("paper-fig4", ["world=ideal", "duration_s=0.6",
+                                                                  "controller.predict_ticks=0"])))
     for name in plain.names:
         assert np.array_equal(plain[name], off[name], equal_nan=True), name
 

@@ -703,7 +703,9 @@ def test_run_scenario_records_through_the_writer_process(tmp_path, jobs, rerun_e
     from orthosim.sims.api import run_scenario
     from orthosim.sims.traces import Traces
 
-    result = run_scenario("paper-fig4", duration_s=0.6, out_dir=tmp_path / "run")
+    # the ideal world: no NaN in the first row (with a tick of delay the desired pressures start at NaN,
+    # which the content comparison below would read as a difference)
+    result = run_scenario("paper-fig4", duration_s=0.6, out_dir=tmp_path / "run", overrides=["world=ideal"])
     (job,) = jobs
     assert job.stats["mode"] == "child" and job.proc.wait(timeout=60) == 0
     assert files_in(tmp_path / "run") == ["metrics.json", "recording.rrd", "traces.csv"]

@@ -16,7 +16,8 @@ from orthosim.sims.traces import TRACE_COLUMNS
 
 
 def short(name="tremor-severe", duration=2.0, lock_on=1.0, *overrides):
-    s = load_scenario(name, list(overrides))
+    """The built-in shortened, in the ideal world (the wearer and the plant exactly as built)."""
+    s = load_scenario(name, ["world=ideal", *overrides])
     return dataclasses.replace(s, duration_s=duration, settle_s=0.1, transient_s=lock_on, lock_on_s=lock_on,
                                checks=())
 
@@ -27,7 +28,7 @@ def off_run():
 
 
 def test_gravity_offsets_reproduce_the_keyframe():
-    model = build_model(load_scenario("tremor-severe"))
+    model = build_model(load_scenario("tremor-severe", ["world=ideal"]))
     g = ArmGeometry.from_model(model, ForearmPlant(model))
     key = model.key_ctrl[0]
     assert np.interp(0.0, g.wrist_rad, g.elbow_target_rad) == pytest.approx(key[2], abs=2e-5)

@@ -62,7 +62,7 @@ def test_a_fault_scenario_is_tuned_with_its_fault():
     """`orthosim tune fault-supply-drop` evaluates every candidate with the supply drop: the metrics of
     the tuning runs (one batch) are `orthosim run`'s of the scenario with its fault, not of the fault-free
     run (against the lower supply the valves open further: more air is drawn)."""
-    fault = SHORT + ["orthosis.torque.gain=0.9"]
+    fault = SHORT + ["world=ideal", "orthosis.torque.gain=0.9"]  # (no null leak: the fault's air shows)
     ov = fault + ['faults=[{kind="supply_drop", start_s=0.4, end_s=0.8, pressure_pa=4e5}]']
     got, = tune_mod.evaluate_members([("fault-supply-drop", ov)])
     ref = run_scenario(load_scenario("fault-supply-drop", ov), rrd=False).metrics

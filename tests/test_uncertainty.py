@@ -12,13 +12,14 @@ from orthosim.actuator import PneumaticParams, model_config
 from orthosim.sims import uncertainty as unc
 from orthosim.sims.api import run_scenario
 from orthosim.sims.loop import build_model, make_controller_and_sensors, nominal_params
-from orthosim.sims.scenario import ScenarioError, load_scenario
+from orthosim.sims.scenario import ScenarioError, builtin_names, load_scenario, read_toml, resolve, validate
 
 ISSUE = [f"uncertainty.{k}={v}" for k, v in unc.ISSUE_RANGES.items()]
 
 
 def scenario(*overrides, name="paper-fig4"):
-    return load_scenario(name, list(overrides))
+    """The built-in in the ideal world unless an override says otherwise (its own keys only)."""
+    return load_scenario(name, ['world="ideal"', *overrides])
 
 
 @pytest.mark.parametrize("override, key", [
@@ -321,11 +322,17 @@ def test_draws_of_the_realistic_world_share_one_batch_and_montecarlo_gives_their
 # world = "ideal" | "realistic"
 
 
-def test_the_ideal_world_is_the_default_and_changes_nothing():
-    for name in ("paper-fig4", "tremor-severe"):
-        plain = scenario(name=name)
+def test_the_built_ins_run_in_the_realistic_world_and_ideal_is_the_file_without_it():
+    for name in builtin_names():
+        built_in = load_scenario(name)
+        assert built_in.world == "realistic" and built_in.uncertainty is not None
+        assert built_in.controller.delay_ticks == unc.REALISTIC_DELAY_TICKS
+        path = resolve(name)
+        data = read_toml(path)
+        del data["world"]  # a file without the key: the ideal world, the model as built
+        plain = validate(data, default_name=name, source=str(path))
         assert plain.world == "ideal" and plain.uncertainty is None and plain.controller.delay_ticks == 0
-        assert scenario('world="ideal"', name=name) == plain
+        assert load_scenario(name, ['world="ideal"']) == plain
     with pytest.raises(ScenarioError) as info:
         scenario('world="real"')
     assert info.value.key == "world" and '"ideal", "realistic"' in str(info.value)
