@@ -364,15 +364,17 @@ _F8 = np.dtype(float)
 
 
 def as_batch(a, shape: tuple[int, ...], what: str) -> np.ndarray:
-    """`a` as a float64 array of `shape` (broadcast and made C-contiguous if it is not a float64 array of
-    that shape already), the form the per-tick kernels take. Arrays that already are pass through
-    untouched (the fast path; a non-contiguous view is fine: numba compiles that layout once); a shape
-    that does not broadcast raises ValueError naming `what`."""
+    """`a` as a float64 array of `shape` (broadcast into a fresh writable C-contiguous array if it is not a
+    float64 array of that shape already), the form the per-tick kernels take. Arrays that already are pass
+    through untouched (the fast path; a non-contiguous view is fine: numba compiles that layout once); a
+    shape that does not broadcast raises ValueError naming `what`. The copy is never the read-only view
+    `broadcast_to` makes (at B = 1 that view is contiguous): a read-only argument is another signature,
+    which numba would compile a second time."""
     if type(a) is np.ndarray and a.dtype is _F8 and a.shape == shape:
         return a
     arr = np.asarray(a, dtype=float)
     try:
-        return np.ascontiguousarray(np.broadcast_to(arr, shape))
+        return np.array(np.broadcast_to(arr, shape), order="C")
     except ValueError:
         raise ValueError(f"{what}: shape {arr.shape} does not fit the batch shape {shape} "
                          "(reset(batch_size) sets a controller's batch)") from None

@@ -181,13 +181,14 @@ def _butterworth2(cutoff_hz: float, dt_s: float, highpass: bool) -> tuple[float,
 
 
 @_k.jit
-def _section(cf, z, b, x, first, highpass):
+def _section(cf, z, b, x, first, rest):
     """One sample of member b through a second-order section, direct form II transposed: cf (5, B) the
-    coefficients b0, b1, b2, a1, a2, z (2, B) its state, primed on the first sample at steady state on x
-    (a low-pass's output starts at x, a high-pass's at 0)."""
+    coefficients b0, b1, b2, a1, a2, z (2, B) its state, primed on the first sample at steady state on x,
+    where the output is `rest` (a low-pass's x, a high-pass's 0). `rest` is a float, not a flag: numba
+    compiles a function once per literal argument."""
     b0, b1, b2, a1, a2 = cf[0, b], cf[1, b], cf[2, b], cf[3, b], cf[4, b]
     if first:
-        y = 0.0 if highpass else x
+        y = rest
         z[0, b] = b1 * x - a1 * y + (b2 * x - a2 * y)
         z[1, b] = b2 * x - a2 * y
     y = b0 * x + z[0, b]
@@ -197,11 +198,11 @@ def _section(cf, z, b, x, first, highpass):
 
 
 @_k.jit
-def _rate(ring, row, slot, full, b, value, span_s):
-    """(value_k − value_{k−N})/(N·dt) of member b from the ring buffer ring[row] (N, B), where `value`
+def _rate(ring, slot, full, b, value, span_s):
+    """(value_k − value_{k−N})/(N·dt) of member b from the ring buffer `ring` (N, B), where `value`
     replaces value_{k−N} at `slot`; 0 until the ring is `full` (N past values)."""
-    old = ring[row, slot, b]
-    ring[row, slot, b] = value
+    old = ring[slot, b]
+    ring[slot, b] = value
     return (value - old) / span_s if full else 0.0
 
 
@@ -227,15 +228,15 @@ def _suppress_step(use_cancel, use_spring, first, slot, full, span_s, g, cf, rc,
         force = feed[b]  # the torque canceller's force (`orthosim.control.torque_observer`), else 0
         if use_cancel:
             tr = tremor[b]
-            force = force - (g[0, b] * N_PER_MM * tr + g[1, b] * _rate(ring, 0, slot, full, b, tr, span_s))
+            force = force - (g[0, b] * N_PER_MM * tr + g[1, b] * _rate(ring[0], slot, full, b, tr, span_s))
             force = np.minimum(np.maximum(force, -g[2, b]), g[2, b])
         if use_spring:
             vb = v[b]
             vb = vb if first else vel[b] + g[12, b] * (vb - vel[b])  # first-order low-pass of v̂
             vel[b] = vb
-            dx = _section(cf[0], filters[0], b, xb, first, True)  # deviation from the voluntary position
-            dv = _section(cf[0], filters[1], b, vb, first, True)  # deviation from the voluntary velocity
-            vol_rate = _section(cf[1], filters[2], b, vb, first, False)  # voluntary velocity, for the schedule
+            dx = _section(cf[0], filters[0], b, xb, first, 0.0)  # deviation from the voluntary position
+            dv = _section(cf[0], filters[1], b, vb, first, 0.0)  # deviation from the voluntary velocity
+            vol_rate = _section(cf[1], filters[2], b, vb, first, vb)  # voluntary velocity, for the schedule
             k = g[4, b]
             speed_factor = 1.0
             if g[10, b] != 0.0:  # scheduled: up with the tremor amplitude, down with the voluntary speed
@@ -264,10 +265,10 @@ def _suppress_step(use_cancel, use_spring, first, slot, full, span_s, g, cf, rc,
         # a zero stiffness request means "the softest air spring" and does not count as clipped
         clipped[b] = request > k_hi or (request > 0 and request < k_lo) or np.abs(force) >= max_f
         out[0, b] = force
-        out[1, b] = _rate(ring, 1, slot, full, b, force, span_s)
+        out[1, b] = _rate(ring[1], slot, full, b, force, span_s)
         out[2, b] = 0.0
         out[3, b] = kd
-        out[4, b] = _rate(ring, 2, slot, full, b, kd, span_s)
+        out[4, b] = _rate(ring[2], slot, full, b, kd, span_s)
         out[5, b] = 0.0
 
 

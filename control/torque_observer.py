@@ -197,16 +197,23 @@ def _biquad_response(cf, w_dt):
 
 
 @_k.jit
-def _biquad(cf, z, i, b, x, first):
-    """One sample of member b through the biquad cf (b0, b1, b2, a1, a2) with state z[b, i] (DF-II
-    transposed); with `first`, a high-pass's state is primed at rest on x (a constant input gives 0)."""
-    if first:
-        z[b, i, 0] = (cf[1] + cf[2]) * x
-        z[b, i, 1] = cf[2] * x
-    y = cf[0] * x + z[b, i, 0]
-    z[b, i, 0] = cf[1] * x - cf[3] * y + z[b, i, 1]
-    z[b, i, 1] = cf[2] * x - cf[4] * y
+def _biquad(cf, z, x):
+    """One sample through the biquad cf (b0, b1, b2, a1, a2) with state z (2,) (DF-II transposed). The state
+    is passed as a row, not as (array, index): a constant index would be a literal type, and numba
+    compiles a function once per literal."""
+    y = cf[0] * x + z[0]
+    z[0] = cf[1] * x - cf[3] * y + z[1]
+    z[1] = cf[2] * x - cf[4] * y
     return y
+
+
+@_k.jit
+def _high_pass(cf, z, x, first):
+    """`_biquad`; with `first`, a high-pass's state is primed at rest on x first (a constant input gives 0)."""
+    if first:
+        z[0] = (cf[1] + cf[2]) * x
+        z[1] = cf[2] * x
+    return _biquad(cf, z, x)
 
 
 #: Indices of the constants array of the kernels (`TorqueCanceller._consts`).
@@ -229,8 +236,8 @@ def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, soft, sof
     n = s.shape[1]
     for b in range(theta.shape[0]):
         tq = arm[b] * ((pressure[b, 0] - patm) * aa - (pressure[b, 1] - patm) * ab)  # r·F, eq. 5
-        probe_h[b, 0] = _biquad(hpc, hpz, 2, b, theta[b], first)
-        probe_h[b, 1] = _biquad(hpc, hpz, 3, b, tq, first)
+        probe_h[b, 0] = _high_pass(hpc, hpz[b, 2], theta[b], first)
+        probe_h[b, 1] = _high_pass(hpc, hpz[b, 3], tq, first)
         tau[b] = tq
         # through a soft interface (docs/tremor.md) the bones are at θ = θp − δ, δ = τo/(k_t + c_t s) the
         # tissue's deformation (exact for τo linear over the tick; 0 with rigid cuffs)
@@ -245,15 +252,15 @@ def _observe(c, phi_q, gam_q, out_q, hpc, first, pressure, theta, arm, soft, sof
         # dQ = Q·(Ẑθ − τo): the θ path's output, minus the τ path's low-passed state
         signal[b] = out_q[b, 0] * qz[b, 0] + out_q[b, 1] * qz[b, 1] + out_q[b, 2] * th - qz[b, 2]
         # the slow torque the observer's high-pass lets through: dQ high-passed, then low-passed
-        slow[b] = _biquad(slow_cf, hpz, 5, b, _biquad(hpc, hpz, 4, b, signal[b], first), first)
+        slow[b] = _high_pass(slow_cf, hpz[b, 5], _high_pass(hpc, hpz[b, 4], signal[b], first), first)
         for k, u in ((0, th), (2, tq)):
             x0, x1 = qz[b, k], qz[b, k + 1]
             qz[b, k] = phi_q[0, 0] * x0 + phi_q[0, 1] * x1 + gam_q[0] * u
             qz[b, k + 1] = phi_q[1, 0] * x0 + phi_q[1, 1] * x1 + gam_q[1] * u
         # the observer's high-passed inputs, and the Kalman measurement update with θh
-        yh = _biquad(hpc, hpz, 0, b, th, first)
+        yh = _high_pass(hpc, hpz[b, 0], th, first)
         theta_h[b] = yh
-        tau_h[b] = _biquad(hpc, hpz, 1, b, tq, first)
+        tau_h[b] = _high_pass(hpc, hpz[b, 1], tq, first)
         # σθ = σx / r, and through a soft interface the deformation model's error (soft[b, 3]·r², rad²)
         sden = p[b, 0, 0] + position_var / np.maximum(arm[b] * arm[b], 1e-8) + soft[b, 3] * arm[b] * arm[b]
         innov = yh - s[b, 0]
@@ -327,7 +334,7 @@ def _command(c, phi_m, gam_m, hpc, cmd_sos, cmd_z, frequency_hz, arm, tau_h, pro
             ph = np.minimum(np.maximum(math.atan2(a_im, a_re), -_MAX_PHASE_RAD), _MAX_PHASE_RAD)
             a_hat[b, r, 0], a_hat[b, r, 1] = lim * math.cos(ph), lim * math.sin(ph)
         for q in range(cmd_sos.shape[0]):  # the command's filters
-            cmd = _biquad(cmd_sos[q], cmd_z, q, b, cmd, False)
+            cmd = _biquad(cmd_sos[q], cmd_z[b, q], cmd)
         force[b] = np.minimum(np.maximum(cmd + probe[b], -c[10]), c[10])
         # time update: x⁺ = F x + G τh, P⁺ = F P Fᵀ + Q
         for i in range(n):
