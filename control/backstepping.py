@@ -235,15 +235,18 @@ def step_inputs(batch_size: int, measurement: Measurement, reference: Reference)
 DIAGNOSTICS = ("e1", "s1", "beta", "e2", "z_hat", "mu_floored", "beta_limited")
 
 
-def _make_step_kernel(digest: str):
+def _make_step_kernel(digest: str, predict: bool):
+    """The tick kernel; `predict` (a constant of the compiled code) is whether it runs the delay predictor
+    (D > 0): numba prunes the untaken branches, so a kernel without it does not compile the predictor."""
+
     @_k.jit
     def backstepping_step(mc, dc, g, pm, p, x, xd, xdd, f, fr, fa, k, kr, ka, integral, z, pending, z_now, u,
                           pd, clipped, diag):
         """One tick for B cylinders × 2 chambers. mc: model constants (`kernels.constants_array`), dc:
         `DesiredPressureMap.constants`, g: gains (`BacksteppingController._gains`), pm: the predictor's
         model constants (the plant's nominal α's). Updates `integral` and
-        `z` in place; writes u, pd (B, 2), clipped (B,), diag (7, B, 2) rows `DIAGNOSTICS`. With D =
-        pending.shape[1] > 0 the state is predicted D ticks ahead (control/predictor.py): `pending`
+        `z` in place; writes u, pd (B, 2), clipped (B,), diag (7, B, 2) rows `DIAGNOSTICS`. With `predict`
+        (D = pending.shape[1] > 0) the state is predicted D ticks ahead (control/predictor.py): `pending`
         (B, D, 2) holds the commands sent but not yet applied (oldest first), `z_now` (B, 2) the spool
         they start from; both are advanced in place."""
         digest  # noqa: B018  part of numba's cache key: sources of every inlined file
@@ -256,7 +259,7 @@ def _make_step_kernel(digest: str):
         span = npred * dt
         for b in range(p.shape[0]):
             xb, xdb, fb, frb, kb, krb = x[b], xd[b], f[b], fr[b], k[b], kr[b]
-            if npred > 0:  # piston and reference at t_k + D·dt (constant second derivatives)
+            if predict:  # piston and reference at t_k + D·dt (constant second derivatives)
                 xb, xdb = ahead(xb, xdb, xdd[b], span)
                 fb, frb = ahead(fb, frb, fa[b], span)
                 kb, krb = ahead(kb, krb, ka[b], span)
@@ -272,7 +275,7 @@ def _make_step_kernel(digest: str):
                 else:
                     vol, vol_d, vol_dd, p_des, p_des_rate, p_des_accel = vb, dvb, ddvb, pbd, rbd, bcd
                 pc = p[b, c]
-                if npred > 0:  # eq. 1, 12–15 over the pending commands
+                if predict:  # eq. 1, 12–15 over the pending commands
                     pc = predicted_pressure(pm, c, pc, z_now[b, c], pending[b, :, c], decay, tau, dt,
                                             x[b], xd[b], xdd[b], flow_slope)
                 pd[b, c] = p_des
@@ -307,7 +310,7 @@ def _make_step_kernel(digest: str):
                 uc = np.minimum(np.maximum(uc, -1.0), 1.0)
                 u[b, c] = uc
                 z[b, c] = spool_update(zc, uc, decay)  # observer, eq. 12
-                if npred > 0:  # the oldest pending command reaches the valve now; uc joins the queue
+                if predict:  # the oldest pending command reaches the valve now; uc joins the queue
                     z_now[b, c] = spool_update(z_now[b, c], pending[b, 0, c], decay)  # eq. 12
                     for j in range(npred - 1):
                         pending[b, j, c] = pending[b, j + 1, c]
@@ -323,7 +326,9 @@ def _make_step_kernel(digest: str):
     return backstepping_step
 
 
-_step_kernel = _make_step_kernel(_k.sources_digest(_k, _desired, _observer, _predictor, sys.modules[__name__]))
+_DIGEST = _k.sources_digest(_k, _desired, _observer, _predictor, sys.modules[__name__])
+#: The tick kernels without and with the delay predictor (indexed by predict_ticks > 0).
+_STEP_KERNELS = (_make_step_kernel(_DIGEST, False), _make_step_kernel(_DIGEST, True))
 
 
 class SlidingPressureController:
@@ -403,7 +408,7 @@ class BacksteppingController(SlidingPressureController):
         clipped = np.empty(b, dtype=bool)
         diag = np.empty((len(DIAGNOSTICS), b, 2))
         z = self.observer.z = as_batch(self.observer.z, (b, 2), "observer.z")
-        _step_kernel(self._model_constants, self.desired.constants, self._gains, self._predictor_constants,
+        _STEP_KERNELS[self.predict_ticks > 0](self._model_constants, self.desired.constants, self._gains, self._predictor_constants,
                      *step_inputs(b, measurement, reference), self.integral, z, self._pending, self._z_now,
                      u, pd, clipped, diag)
         self._diag = diag

@@ -131,11 +131,13 @@ def test_controller_kernels_are_keyed_on_the_sources_they_inline():
     from orthosim.actuator import kernels
     from orthosim.control import backstepping, baselines, desired, observer, predictor
 
+    step = kernels.sources_digest(kernels, desired, observer, predictor, backstepping)
     want = {
-        backstepping._step_kernel: kernels.sources_digest(kernels, desired, observer, predictor, backstepping),
-        baselines._smc_kernel: kernels.sources_digest(kernels, desired, backstepping, baselines),
-        baselines._pi_kernel: kernels.sources_digest(kernels, desired, backstepping, baselines),
+        backstepping._STEP_KERNELS[0]: [step, False],
+        backstepping._STEP_KERNELS[1]: [step, True],
+        baselines._smc_kernel: [kernels.sources_digest(kernels, desired, backstepping, baselines)],
+        baselines._pi_kernel: [kernels.sources_digest(kernels, desired, backstepping, baselines)],
     }
-    for kernel, digest in want.items():
+    for kernel, cells_wanted in want.items():
         cells = [c.cell_contents for c in kernel.py_func.__closure__]
-        assert cells == [digest]
+        assert cells == cells_wanted
