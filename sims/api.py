@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from orthosim.sims import metrics as metrics_mod
+from orthosim.sims import thresholds
 from orthosim.sims.loop import simulate
 from orthosim.sims.scenario import Scenario, load_scenario
 from orthosim.sims.traces import Traces, from_simulation
@@ -294,7 +295,8 @@ def _integrator_name(model) -> str:
 def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
     """The validated scenario as plain data (stored in metrics.json for provenance)."""
     d = dataclasses.asdict(scenario)
-    for key in ("sensors", "plant", "checks", "tremor", "voluntary", "estimator_options"):
+    for key in ("sensors", "plant", "tremor", "voluntary", "estimator_options"):
         d[key] = dict(d[key])
+    d["checks"] = thresholds.as_toml(scenario.checks)
     d["controller"]["options"] = dict(d["controller"]["options"])
     return d

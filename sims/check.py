@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import math
-import operator
 import re
 import sys
 import time
@@ -35,19 +34,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, IO
 
+from orthosim.sims import thresholds as thresholds_mod
 from orthosim.sims.parallel import run_ordered
 from orthosim.sims.scenario import ScenarioError
+from orthosim.sims.thresholds import Threshold, fmt_value
 
 if TYPE_CHECKING:  # the parser is built in sims/cli.py
     import argparse
 
 SUITE_DIR = Path(__file__).resolve().parent / "suites"
 DEFAULT_SUITE = "default"
-#: Threshold operators (ASCII; ≤ and ≥ are accepted as spellings of <= and >=).
-OPERATORS = {"<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
-_OPPOSITE = {"<=": ">", "<": ">=", ">=": "<", ">": "<="}
-_UNICODE_OPS = {"≤": "<=", "≥": ">="}
-_THRESHOLD_RE = re.compile(r"^\s*(<=|>=|<|>|≤|≥)\s*(\S+)\s*$")
 _CASE_NAME_RE = re.compile(r"^[A-Za-z0-9_+-]+$")
 #: metrics.json entries that are not metrics (the scenario echoed back, the scenario's own verdicts).
 _NOT_METRICS = ("scenario_config", "checks", "passed", "stable")
@@ -76,37 +72,6 @@ class SuiteError(ScenarioError):
 
 
 @dataclass(frozen=True)
-class Threshold:
-    """`metric op value`, e.g. force_rms_error_pct <= 2. `source`: "suite" or "scenario" ([checks])."""
-
-    metric: str
-    op: str
-    value: float
-    text: str  # the threshold as written, e.g. "2" (for messages: no float noise)
-    source: str = "suite"
-
-    @property
-    def spec(self) -> str:
-        return f"{self.op} {self.text}"
-
-    def holds(self, measured: Any) -> bool:
-        """False for a missing, null or non-finite measurement (as the scenario's [checks] do)."""
-        if measured is None or isinstance(measured, bool) or not isinstance(measured, (int, float)):
-            return False
-        return math.isfinite(measured) and bool(OPERATORS[self.op](measured, self.value))
-
-    def message(self, measured: Any) -> str:
-        """`measured 2.31 > 2 (threshold <= 2)` on failure, `measured 0.33 (threshold <= 2)` on success."""
-        if measured is None:
-            return f"measured n/a ({self.metric} is null in metrics.json) (threshold {self.spec})"
-        if self.holds(measured):
-            return f"measured {fmt_value(measured)} (threshold {self.spec})"
-        if isinstance(measured, float) and not math.isfinite(measured):
-            return f"measured {measured} (not finite) (threshold {self.spec})"
-        return f"measured {fmt_value(measured)} {_OPPOSITE[self.op]} {self.text} (threshold {self.spec})"
-
-
-@dataclass(frozen=True)
 class Case:
     """One scenario run of a suite and its thresholds (suite thresholds, then the scenario's checks)."""
 
@@ -120,11 +85,7 @@ class Case:
 
     def test_names(self) -> list[str]:
         """`<case>::<metric>`; a metric with several thresholds gets `<case>::<metric>[<op> <value>]`."""
-        counts: dict[str, int] = {}
-        for t in self.thresholds:
-            counts[t.metric] = counts.get(t.metric, 0) + 1
-        return [f"{self.name}::{t.metric}" + (f"[{t.spec}]" if counts[t.metric] > 1 else "")
-                for t in self.thresholds]
+        return [f"{self.name}::{n}" for n in thresholds_mod.names(self.thresholds)]
 
 
 @dataclass(frozen=True)
@@ -176,44 +137,6 @@ def _reject_unknown(source: str, prefix: str, table: dict, valid: Sequence[str])
             raise SuiteError(prefix + str(name), source=source,
                              message=f"{source}: unknown key '{prefix}{name}'{hint} "
                                      f"(valid here: {', '.join(valid)})")
-
-
-def parse_threshold(source: str, key: str, metric: str, raw: Any) -> list[Threshold]:
-    """A threshold value: a string "OP NUMBER" (OP one of <=, <, >=, >) or a list of such strings."""
-    items = raw if isinstance(raw, list) else [raw]
-    if not items:
-        raise _err(source, key, raw, 'a threshold string such as "<= 2" or a non-empty list of them')
-    out = []
-    for i, item in enumerate(items):
-        k = f"{key}[{i}]" if isinstance(raw, list) else key
-        if not isinstance(item, str):
-            number = isinstance(item, (int, float)) and not isinstance(item, bool)
-            example = f'"<= {item}"' if number else '"<= 2"'
-            raise _err(source, k, item, f'a string "OP NUMBER" with OP one of {", ".join(OPERATORS)}, '
-                       f"e.g. {example}")
-        m = _THRESHOLD_RE.match(item)
-        if not m:
-            raise _err(source, k, item, f'"OP NUMBER" with OP one of {", ".join(OPERATORS)} '
-                       f'(e.g. "<= 2", ">= -3")')
-        op, number = _UNICODE_OPS.get(m.group(1), m.group(1)), m.group(2)
-        try:
-            value = float(number)
-        except ValueError:
-            value = math.nan
-        if not math.isfinite(value):
-            raise _err(source, k, item, f"a finite number after '{op}'")
-        out.append(Threshold(metric, op, value, number))
-    return out
-
-
-def _scenario_thresholds(scenario) -> list[Threshold]:
-    """The scenario's `[checks]` (`<metric>_max` / `_min`) as thresholds."""
-    out = []
-    for key, limit in scenario.checks:
-        metric, bound = key.rsplit("_", 1)
-        out.append(Threshold(metric, "<=" if bound == "max" else ">=", float(limit), f"{limit:g}",
-                             source="scenario"))
-    return out
 
 
 def load_suite(name_or_path: str | Path | None = None) -> Suite:
@@ -320,9 +243,13 @@ def _case(source: str, base: Path, i: int, raw: dict, default_checks: bool) -> C
 
     thresholds: list[Threshold] = []
     for metric, value in raw_thresholds.items():
-        thresholds += parse_threshold(source, f"{key}.thresholds.{metric}", metric, value)
+        try:
+            thresholds += thresholds_mod.parse(f"{key}.thresholds.{metric}", metric, value)
+        except ScenarioError as exc:
+            raise SuiteError(exc.key, exc.given, exc.expected, source=source,
+                             message=f"{source}: {exc}") from None
     if checks:
-        for t in _scenario_thresholds(scenario):
+        for t in scenario.checks:
             if not any((u.metric, u.op, u.value) == (t.metric, t.op, t.value) for u in thresholds):
                 thresholds.append(t)
     if not thresholds:
@@ -588,18 +515,6 @@ def _result(case: Case, r: dict[str, Any]) -> CaseResult:
 
 # ----------------------------------------------------------------------------------------------------
 # Output: table, JUnit XML, check.json
-
-
-def fmt_value(v: Any) -> str:
-    if v is None:
-        return "n/a"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            return str(v)
-        return f"{v:.4g}"
-    return str(v)
 
 
 def format_table(result: SuiteResult) -> str:

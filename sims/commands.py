@@ -104,9 +104,9 @@ def summary(result) -> str:
                                                      f"above {m['force_bandwidth_sweep_max_hz']:g} Hz"))
     lines.append(f"  air {fmt('air_mean_slpm', ' SLPM')}, clipped {fmt('clipped_fraction')}, "
                  f"peak force {fmt('peak_force_n', ' N')}")
-    for name, c in m["checks"].items():
+    for c in m["checks"].values():
         value = "n/a" if c["value"] is None else f"{c['value']:.4g}"
-        lines.append(f"  check {name} = {c['limit']}: {value} {'ok' if c['passed'] else 'FAILED'}")
+        lines.append(f"  check {c['metric']} {c['threshold']}: {value} {'ok' if c['passed'] else 'FAILED'}")
     if result.out_dir is not None:
         written = [result.out_dir / n for n in ("traces.csv", "metrics.json", "recording.rrd", "baseline")]
         lines.append("  wrote " + ", ".join(str(p) for p in written if p.exists()))

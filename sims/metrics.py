@@ -16,7 +16,9 @@ after t = 0), and `metrics.json`.
 - tremor runs (models with a wearer) add the metrics of `sims/tremor_metrics.py` (reductions in dB
   against the orthosis-off baseline, resistance to voluntary motion, voluntary tracking error, the
   estimator's lock-on time and lag); `run_scenario` adds them and re-evaluates the checks.
-- `checks`: the scenario's `[checks]` (`<metric>_max` / `<metric>_min`) with value and verdict; `passed`.
+- `checks`: the scenario's `[checks]` (`metric = "OP NUMBER"`, sims/thresholds.py), one entry per bound
+  (named by the metric, `<metric>[<op> <number>]` for a metric with several) with `metric`, `threshold`
+  (as written), `op`, `limit`, `value` and `passed`; `passed`: the run was stable and every bound held.
 """
 
 from __future__ import annotations
@@ -28,13 +30,14 @@ from typing import Any
 
 import numpy as np
 
+from orthosim.sims import thresholds
 from orthosim.sims.reference import N_PER_MM, force_steps
 from orthosim.sims.traces import Traces, atomic_write_text
 
 STANDARD_AIR_DENSITY_KG_M3 = 101325.0 / (287.0 * 293.15)  # 20 °C, 1 atm
 MINUS_3DB = 10 ** (-3 / 20)
 
-#: Numeric metrics a scenario's `[checks]` may bound (`<name>_max`, `<name>_min`).
+#: Numeric metrics a scenario's `[checks]` may bound.
 CHECKABLE_METRICS = (
     "force_rms_error_n", "force_rms_error_pct", "force_amplitude_ratio", "force_phase_lag_deg",
     "stiffness_rms_error_n_per_mm", "stiffness_amplitude_ratio", "stiffness_phase_lag_deg",
@@ -182,13 +185,13 @@ def compute(traces: Traces, scenario, *, stable: bool = True) -> dict[str, Any]:
 def apply_checks(out: dict[str, Any], scenario, *, stable: bool = True) -> dict[str, Any]:
     """Evaluate the scenario's `[checks]` on the metrics in `out` (sets `checks` and `passed`)."""
     checks: dict[str, Any] = {}
-    for key, limit in scenario.checks:
-        metric, bound = key.rsplit("_", 1)
-        value = out.get(metric)
-        ok = value is not None and math.isfinite(value) and (value <= limit if bound == "max" else value >= limit)
-        checks[key] = {"limit": limit, "value": value, "passed": bool(ok)}
+    for name, t in zip(thresholds.names(scenario.checks), scenario.checks):
+        value = out.get(t.metric)
+        checks[name] = {"metric": t.metric, "threshold": t.spec, "op": t.op, "limit": t.value, "value": value,
+                        "passed": t.holds(value)}
     if not stable:
-        checks["stable"] = {"limit": True, "value": False, "passed": False}
+        checks["stable"] = {"metric": "stable", "threshold": "== true", "op": "==", "limit": True, "value": False,
+                            "passed": False}
     out["checks"] = checks
     out["passed"] = all(c["passed"] for c in checks.values())
     return out

@@ -147,7 +147,7 @@ def _is_number(value: Any) -> bool:
 
 def _headline_order(keys: list[str], checks: Mapping[str, Any]) -> list[str]:
     """Metrics bounded by a check first, then the rest, each in the metrics' own order."""
-    checked = {name.rsplit("_", 1)[0] for name in checks}
+    checked = {c.get("metric") for c in checks.values()}
     return sorted(keys, key=lambda k: k not in checked)
 
 
@@ -162,9 +162,9 @@ def summary_markdown(metrics: Mapping[str, Any], title: str) -> str:
         lines += [f"**{'PASSED' if passed else 'FAILED'}**" + (f": {sum(c.get('passed', False) for c in checks.values())}"
                                                             f" of {len(checks)} checks hold" if checks else ""), ""]
     if checks:
-        lines += ["| check | limit | value | verdict |", "| --- | --- | --- | --- |"]
-        for name, c in checks.items():
-            lines.append(f"| `{name}` | {_fmt(c.get('limit'))} | {_fmt(c.get('value'))} | "
+        lines += ["| check | threshold | value | verdict |", "| --- | --- | --- | --- |"]
+        for c in checks.values():
+            lines.append(f"| `{c.get('metric')}` | {c.get('threshold')} | {_fmt(c.get('value'))} | "
                          f"{'ok' if c.get('passed') else '**FAILED**'} |")
         lines.append("")
     text = [(k, v) for k, v in metrics.items()

@@ -196,7 +196,7 @@ class Scenario:
     sensors: tuple[tuple[str, Any], ...] = ()
     orthosis_mode: str = "active"
     plant: tuple[tuple[str, Any], ...] = ()
-    checks: tuple[tuple[str, float], ...] = ()
+    checks: tuple[Any, ...] = ()  # orthosim.sims.thresholds.Threshold, in file order
     source: str | None = None
     # the wearer and the tremor suppression (models with a wearer, e.g. forearm_orthosis)
     tremor: tuple[tuple[str, Any], ...] = ()  # fields of orthosim.sims.wearer.TremorConfig
@@ -608,12 +608,15 @@ def _plant(t: _Table, world: str) -> tuple[tuple[str, Any], ...]:
     return tuple(values.items())
 
 
-def _checks(t: _Table) -> tuple[tuple[str, float], ...]:
+def _checks(t: _Table) -> tuple[Any, ...]:
+    """`[checks]`: `metric = "OP NUMBER"` or a list of them (sims/thresholds.py), metrics of CHECKABLE_METRICS."""
+    from orthosim.sims import thresholds
     from orthosim.sims.metrics import CHECKABLE_METRICS
 
-    valid = [f"{m}_{bound}" for m in CHECKABLE_METRICS for bound in ("max", "min")]
-    t.reject_unknown(valid)
-    return tuple((name, t.get(name, "float")) for name in t.data)
+    for name, raw in t.data.items():
+        thresholds.refuse_bound_in_key(t.key(name), raw, CHECKABLE_METRICS)
+    t.reject_unknown(CHECKABLE_METRICS)
+    return tuple(th for name, raw in t.data.items() for th in thresholds.parse(t.key(name), name, raw, "scenario"))
 
 
 def validate(data: Mapping[str, Any], *, default_name: str = "scenario", source: str | None = None) -> Scenario:

@@ -215,7 +215,7 @@ def check_margins(checks: dict[str, Any]) -> dict[str, float]:
         if key == "stable" or value is None or not math.isfinite(value):
             out[key] = 0.0 if c["passed"] else -1.0
             continue
-        gap = value - limit if key.endswith("_min") else limit - value
+        gap = value - limit if c["op"] in (">=", ">") else limit - value
         out[key] = gap / max(abs(limit), 1e-9)
     return out
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import atexit
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -113,8 +114,8 @@ NUMBER_KEYS = [  # dotted key, (lo, hi, lo_open, hi_open) of the allowed range, 
     ("plant.bore", (0, math.inf, True, False)),
     ("plant.valve_tau", (0, math.inf, True, False)),
 ]
-FREE_NUMBER_KEYS = ["checks.force_rms_error_pct_max", "checks.peak_force_n_min", "controller.lambda_1_s",
-                    "controller.phi_1_pa", "plant.supply_pressure"]
+FREE_NUMBER_KEYS = ["controller.lambda_1_s", "controller.phi_1_pa", "plant.supply_pressure"]
+THRESHOLD_KEYS = ["checks.force_rms_error_pct", "checks.peak_force_n"]
 INT_KEYS = [("seed", (0, 2**63 - 1, False, False))]
 CHOICE_KEYS = {
     "reference.force.kind": ("sine", "chirp", "steps"),
@@ -151,6 +152,14 @@ def outside(lo, hi, lo_open, hi_open):
 @BOUNDED
 @given(key=st.sampled_from([k for k, _ in NUMBER_KEYS] + FREE_NUMBER_KEYS), value=not_a_number)
 def test_wrong_type_for_a_number_key_names_it(key, value):
+    expect_error_naming(key, [f"{key}={toml_literal(value)}"])
+
+
+@BOUNDED
+@given(key=st.sampled_from(THRESHOLD_KEYS),
+       value=st.one_of(finite, st.booleans(), st.lists(finite, max_size=2), st.text(max_size=12).filter(
+           lambda s: not re.fullmatch(r"\s*(<=|>=|<|>|≤|≥)\s*\S+\s*", s))))
+def test_a_check_that_is_not_a_threshold_string_names_the_key(key, value):
     expect_error_naming(key, [f"{key}={toml_literal(value)}"])
 
 
@@ -304,6 +313,7 @@ CLI_CASES = [  # (file text or None for paper-fig4, extra args, what stderr must
     (b"duration_s = 1\n\xff\xfe\n", [], "UTF-8"),
     (None, ["--set", "reference.stiffness.amplitude_n_per_mm=5"], "reference.stiffness.amplitude_n_per_mm"),
     (None, ["--set", "checks.force_rms_error_pct_maximum=2"], "checks.force_rms_error_pct_maximum"),
+    (None, ["--set", "checks.force_rms_error_pct_max=2"], 'checks.force_rms_error_pct = "<= 2"'),
     (None, ["--set", "seed=1.5"], "seed"),
 ]
 

@@ -17,7 +17,9 @@ from pathlib import Path
 import pytest
 
 from orthosim.sims import check, cli
-from orthosim.sims.check import SuiteError, Threshold, load_suite, parse_threshold
+from orthosim.sims.check import SuiteError, load_suite
+from orthosim.sims.scenario import ScenarioError
+from orthosim.sims.thresholds import Threshold, parse
 
 SHORT = 0.7  # s: paper-fig4 with metrics.transient_s = 0.5 s
 
@@ -56,15 +58,15 @@ def run_check(*args: str, cwd: Path | None = None) -> subprocess.CompletedProces
     ("<= 2", "<=", 2.0), (">=-3", ">=", -3.0), ("  < 1e-3 ", "<", 1e-3), ("> 0.5", ">", 0.5), ("≤ 4", "<=", 4.0),
 ])
 def test_threshold_strings_parse(text, op, value):
-    (t,) = parse_threshold("s.toml", "k", "m", text)
+    (t,) = parse("k", "m", text)
     assert (t.op, t.value) == (op, value)
 
 
 @pytest.mark.parametrize("raw", ["== 2", "=< 2", "2", "<= two", "<= nan", "<= inf", "<=", "", 2, True, [], {"a": 1}])
 def test_bad_threshold_names_the_key(raw):
-    with pytest.raises(SuiteError) as info:
-        parse_threshold("s.toml", "case[0].thresholds.m", "m", raw)
-    assert "case[0].thresholds.m" in str(info.value) and "s.toml" in str(info.value)
+    with pytest.raises(ScenarioError) as info:
+        parse("case[0].thresholds.m", "m", raw)
+    assert "case[0].thresholds.m" in str(info.value)
 
 
 def test_threshold_messages():
@@ -127,6 +129,10 @@ BAD_SUITES = [
      "case[0].thresholds.force_rms_error_pct", "OP NUMBER"),
     ("[[case]]\nscenario = 'paper-fig4'\nthresholds = { force_rms_error_pct = 2 }\n",
      "case[0].thresholds.force_rms_error_pct", '"<= 2"'),
+    ("[[case]]\nscenario = 'paper-fig4'\nthresholds = { force_rms_error_pct_max = 2.0 }\n",
+     "case[0].thresholds.force_rms_error_pct_max", 'write case[0].thresholds.force_rms_error_pct = "<= 2.0"'),
+    ("[[case]]\nscenario = 'paper-fig4'\nset = ['checks.force_phase_lag_deg_min=-3.0']\n",
+     "checks.force_phase_lag_deg_min", 'checks.force_phase_lag_deg = ">= -3.0"'),
     ("[[case]]\nscenario = 'paper-fig4'\nset = ['reference.force.amplitude_n=-3']\n",
      "reference.force.amplitude_n", "case[0] ('paper-fig4')"),
     ("[[case]]\nscenario = 'paper-fig4'\nset = 'controller.type=smc'\n", "case[0].set", "list"),
@@ -173,7 +179,7 @@ def test_scenario_relative_to_suite_file_and_scenario_checks(tmp_path):
     sub = tmp_path / "scen"
     sub.mkdir()
     (sub / "mine.toml").write_text("duration_s = 1.0\n[reference.force]\namplitude_n = 8.0\nfrequency_hz = 5.0\n"
-                                   "[checks]\nforce_rms_error_pct_max = 2.0\n")
+                                   "[checks]\nforce_rms_error_pct = \"<= 2\"\n")
     path = write_suite(tmp_path, "[[case]]\nscenario = 'scen/mine.toml'\n"
                                  "[[case]]\nname = 'own'\nscenario = 'scen/mine.toml'\nscenario_checks = false\n"
                                  "thresholds = { force_rms_error_pct = '<= 2' }\n")
@@ -277,7 +283,7 @@ def test_quick_suite_passes(tmp_path):
 def test_run_error_is_an_error_testcase_and_exits_1(tmp_path, capsys):
     (tmp_path / "broken.xml").write_text("<mujoco><worldbody><body></mujoco>")
     (tmp_path / "broken.toml").write_text('model = "broken.xml"\nduration_s = 1.0\n'
-                                          "[checks]\nforce_rms_error_n_max = 1.0\n")
+                                          "[checks]\nforce_rms_error_n = \"<= 1\"\n")
     path = write_suite(tmp_path, "[[case]]\nscenario = 'broken.toml'\n")
     assert main_for_tests([str(path), "--out", str(tmp_path / "out"), "--junit", str(tmp_path / "j.xml")]) == 1
     captured = capsys.readouterr()

@@ -61,7 +61,7 @@ def test_run_without_scenario_runs_the_default(tmp_path):
 
 def test_failed_check_exits_1(tmp_path):
     r = orthosim("run", "paper-fig4", "--out", str(tmp_path), "--duration", "0.7",
-                 "--set", "checks.force_rms_error_pct_max=0.0001")
+                 "--set", "checks.force_rms_error_pct=<= 0.0001")
     assert r.returncode == 1, r.stderr
     assert "FAILED" in r.stdout and "Traceback" not in r.stderr
     assert json.loads((tmp_path / "metrics.json").read_text())["passed"] is False

@@ -96,10 +96,11 @@ def test_summary_holds_every_check_verdict_and_metric(tremor_run):
 def test_summary_renders_any_metric_and_a_failed_check():
     metrics = {"scenario": "s", "passed": False, "a_new_metric_db": 1.23456, "not_reported": None,
                "band_hz": [1.0, 2.5], "run": {"wall_time_s": 1.0},
-               "checks": {"a_new_metric_db_min": {"limit": 3.0, "value": 1.23456, "passed": False}}}
+               "checks": {"a_new_metric_db": {"metric": "a_new_metric_db", "threshold": ">= 3", "op": ">=",
+                                              "limit": 3.0, "value": 1.23456, "passed": False}}}
     text = A.summary_markdown(metrics, "s (seed 0)")
     assert "**FAILED**: 0 of 1 checks hold" in text
-    assert "| `a_new_metric_db_min` | 3 | 1.235 | **FAILED** |" in text
+    assert "| `a_new_metric_db` | >= 3 | 1.235 | **FAILED** |" in text
     assert "| `a_new_metric_db` | 1.235 |" in text and "| `band_hz` | 1 – 2.5 |" in text
     assert "not_reported" not in text and "wall_time_s" not in text
 

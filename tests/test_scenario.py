@@ -170,3 +170,33 @@ def test_rk4_needs_the_plugins_rate_mode():
     model = build_model(load_scenario("paper-fig4", ["physics.act_substeps=4", "physics.act_tolerance_pa=2.5"]))
     cfg = model_config(model)
     assert (cfg["act_integrator"], cfg["act_substeps"], float(cfg["act_tolerance"])) == ("rosenbrock", "4", 2.5)
+
+
+def test_checks_are_threshold_strings():
+    s = validate(apply_overrides(BASE, ['checks.force_rms_error_pct="<= 2"',
+                                        'checks.force_phase_lag_deg=[">= -3", "<= 3"]']))
+    assert [(t.metric, t.op, t.value, t.source) for t in s.checks] == [
+        ("force_rms_error_pct", "<=", 2.0, "scenario"), ("force_phase_lag_deg", ">=", -3.0, "scenario"),
+        ("force_phase_lag_deg", "<=", 3.0, "scenario")]
+
+
+@pytest.mark.parametrize(("override", "fixed"), [
+    ("checks.force_rms_error_pct_max=2.0", 'write checks.force_rms_error_pct = "<= 2.0"'),
+    ("checks.force_phase_lag_deg_min=-3", 'write checks.force_phase_lag_deg = ">= -3"'),
+])
+def test_a_bound_in_the_key_is_refused_with_the_threshold_string(override, fixed):
+    msg = _err(overrides=[override])
+    assert msg.startswith(override.split("=")[0] + " = ") and fixed in msg
+
+
+@pytest.mark.parametrize(("override", "named", "expected"), [
+    ("checks.force_rms_error_pct=2", "checks.force_rms_error_pct = 2", '"<= 2"'),
+    ('checks.force_rms_error_pct="== 2"', "checks.force_rms_error_pct", "OP NUMBER"),
+    ('checks.force_rms_error_pct="<= lots"', "checks.force_rms_error_pct", "a finite number"),
+    ('checks.force_phase_lag_deg=["<= 3", 3]', "checks.force_phase_lag_deg[1]", '"<= 3"'),
+    ("checks.force_phase_lag_deg=[]", "checks.force_phase_lag_deg", "non-empty list"),
+    ('checks.force_rms_eror_pct="<= 2"', "checks.force_rms_eror_pct", "did you mean 'checks.force_rms_error_pct'"),
+])
+def test_a_bad_check_names_the_key(override, named, expected):
+    msg = _err(overrides=[override])
+    assert named in msg and expected in msg

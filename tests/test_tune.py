@@ -115,7 +115,7 @@ class _Synthetic(tune_mod.InlineExecutor):
                 db = 30.0 * gain
                 out.append({"tremor_reduction_fundamental_db": db, "resistance_n_rms": 0.1, "air_mean_slpm": 2.0,
                             "stable": 1.0, "passed": float(db >= 25.0),
-                            "margins": {"tremor_reduction_fundamental_db_min": (db - 25.0) / 25.0}})
+                            "margins": {"tremor_reduction_fundamental_db": (db - 25.0) / 25.0}})
             return out
         return super().submit(metrics)
 
@@ -160,7 +160,7 @@ class _Overfit(tune_mod.InlineExecutor):
                 db = 30.0 * gain - (40.0 * max(0.0, gain - 0.9) if seed >= 4 else 0.0)
                 out.append({"tremor_reduction_fundamental_db": db, "resistance_n_rms": 0.1, "air_mean_slpm": 2.0,
                             "stable": 1.0, "passed": float(db >= 25.0),
-                            "margins": {"tremor_reduction_fundamental_db_min": (db - 25.0) / 25.0}})
+                            "margins": {"tremor_reduction_fundamental_db": (db - 25.0) / 25.0}})
             return out
         return super().submit(metrics)
 
@@ -189,7 +189,7 @@ validate_top = 3
     summary = tune_mod.tune(["tremor-severe"], tune_mod.load_tuning(path), budget=36, out=tmp_path / "o",
                             executor=_Overfit(), log=lambda *a: None)
     val = summary["validation"]
-    assert val["candidates"][0]["worse_than_default"] == ["tremor_reduction_fundamental_db_min"]
+    assert val["candidates"][0]["worse_than_default"] == ["tremor_reduction_fundamental_db"]
     kept = summary["best"]["orthosis.torque.gain"]
     assert _overfit_db(kept) >= _overfit_db(1.0)  # the default's gain is 1.0
 
@@ -309,3 +309,11 @@ def test_ctrl_c_exits_130_and_stops_the_workers(tmp_path, monkeypatch, capsys):
     assert _cli(["tremor-severe", "--budget", "5", "--out", str(tmp_path / "o")]) == 130
     assert closed == [False]  # stopped now, not waited for
     assert "interrupted" in capsys.readouterr().err
+
+
+def test_check_margins_follow_each_thresholds_operator():
+    checks = {"a": {"metric": "a", "threshold": ">= 25", "op": ">=", "limit": 25.0, "value": 30.0, "passed": True},
+              "b": {"metric": "b", "threshold": "<= 0.5", "op": "<=", "limit": 0.5, "value": 0.6, "passed": False},
+              "stable": {"metric": "stable", "threshold": "== true", "op": "==", "limit": True, "value": False,
+                         "passed": False}}
+    assert tune_mod.check_margins(checks) == {"a": pytest.approx(0.2), "b": pytest.approx(-0.2), "stable": -1.0}
