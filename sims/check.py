@@ -28,16 +28,15 @@ import re
 import sys
 import time
 import traceback
-import tomllib
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, IO
 
 from orthosim.sims import thresholds as thresholds_mod
 from orthosim.sims.parallel import run_ordered
-from orthosim.sims.scenario import ScenarioError
 from orthosim.sims.thresholds import Threshold, fmt_value
+from orthosim.sims.toml_table import ScenarioError, Table, read_toml, require
 
 if TYPE_CHECKING:  # the parser is built in sims/cli.py
     import argparse
@@ -57,14 +56,6 @@ _CASE_KEYS = ("name", "description", "scenario", "set", "duration_s", "threshold
 
 class SuiteError(ScenarioError):
     """A suite file, or a case in it, is invalid. The message names the key (e.g. `case[2].thresholds`)."""
-
-    def __init__(self, key: str, given: Any = None, expected: str = "", *, source: str | None = None,
-                 message: str | None = None):
-        if message is not None and source and message.startswith(source):
-            super().__init__(key, given, expected, message=message)  # the message names the file already
-            self.source = source
-        else:
-            super().__init__(key, given, expected, source=source, message=message)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -112,166 +103,100 @@ def resolve_suite(name_or_path: str | Path | None) -> Path:
                      + ") or the path of an existing suite .toml file")
 
 
-def _show(value: Any) -> str:
-    if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, dict):
-        return "a table"
-    return repr(value)
-
-
-def _err(source: str, key: str, given: Any, expected: str) -> SuiteError:
-    return SuiteError(key, given, expected, source=source,
-                      message=f"{source}: {key} = {_show(given)}: expected {expected}")
-
-
-def _reject_unknown(source: str, prefix: str, table: dict, valid: Sequence[str]) -> None:
-    import difflib
-
-    for name in table:
-        if name not in valid:
-            close = difflib.get_close_matches(str(name), list(valid), n=1, cutoff=0.5)
-            hint = f"; did you mean '{prefix}{close[0]}'?" if close else ""
-            raise SuiteError(prefix + str(name), source=source,
-                             message=f"{source}: unknown key '{prefix}{name}'{hint} "
-                                     f"(valid here: {', '.join(valid)})")
-
-
 def load_suite(name_or_path: str | Path | None = None) -> Suite:
     """Read and validate a suite: its keys, every case's scenario (loaded with its `set` and duration,
     so a bad scenario stops the suite before anything runs), thresholds and metric names.
     Raises `SuiteError` (a `ScenarioError`, a `ValueError`) naming the key."""
     path = resolve_suite(name_or_path)
-    source = str(path)
     try:
-        data = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except OSError as exc:
-        raise SuiteError("SUITE", str(path), f"a readable file ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise SuiteError("SUITE", str(path), "a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SuiteError("SUITE", source=source, message=f"{source}: malformed TOML: {exc}") from None
-    _reject_unknown(source, "", data, _TOP_KEYS)
-    name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name.strip():
-        raise _err(source, "name", name, "a non-empty string")
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise _err(source, "description", description, "a string")
-    default_checks = data.get("scenario_checks", True)
-    if not isinstance(default_checks, bool):
-        raise _err(source, "scenario_checks", default_checks, "true or false")
-    raw_cases = data.get("case")
-    if raw_cases is None:
-        raise SuiteError("case", source=source, message=f"{source}: no cases: expected at least one "
-                         "[[case]] table with a scenario")
-    if not isinstance(raw_cases, list) or not raw_cases or not all(isinstance(c, dict) for c in raw_cases):
-        raise _err(source, "case", raw_cases, "an array of [[case]] tables (at least one)")
+        return _suite(path, Table(read_toml(path, "SUITE"), ""))
+    except ScenarioError as exc:
+        raise exc.sourced(str(path), SuiteError) from None
+
+
+def _suite(path: Path, top: Table) -> Suite:
+    top.reject_unknown(_TOP_KEYS)
+    name = top.get("name", "str", path.stem)
+    require("name", name, bool(name.strip()), "a non-empty string")
+    description = top.get("description", "str", "")
+    default_checks = top.get("scenario_checks", "bool", True)
+    if not top.has("case"):
+        raise ScenarioError("case", message="no cases: expected at least one [[case]] table with a scenario")
     cases, seen = [], {}
-    for i, raw in enumerate(raw_cases):
-        case = _case(source, path.parent, i, raw, default_checks)
+    for i, t in enumerate(top.tables("case", "an array of [[case]] tables (at least one)")):
+        case = _case(path, t, default_checks)
         if case.name in seen:
-            raise _err(source, f"case[{i}].name", case.name,
-                       f"a name not used by another case (case[{seen[case.name]}] has it)")
+            raise ScenarioError(t.key("name"), case.name,
+                                f"a name not used by another case (case[{seen[case.name]}] has it)")
         seen[case.name] = i
         cases.append(case)
     return Suite(name, description, path, tuple(cases))
 
 
-def _case(source: str, base: Path, i: int, raw: dict, default_checks: bool) -> Case:
+def _case(path: Path, t: Table, default_checks: bool) -> Case:
     from orthosim.sims.scenario import builtin_names, load_scenario
 
-    key = f"case[{i}]"
-    _reject_unknown(source, f"{key}.", raw, _CASE_KEYS)
-    if "scenario" not in raw:
-        raise SuiteError(f"{key}.scenario", source=source, message=f"{source}: {key}.scenario is missing: "
-                         "expected a built-in scenario name or a path (relative to the suite file)")
-    ref = raw["scenario"]
-    if not isinstance(ref, str) or not ref.strip():
-        raise _err(source, f"{key}.scenario", ref, "a built-in scenario name or a path to a .toml file")
+    t.reject_unknown(_CASE_KEYS)
+    if not t.has("scenario"):
+        raise ScenarioError(t.key("scenario"), message=f"{t.key('scenario')} is missing: expected a built-in "
+                            "scenario name or a path (relative to the suite file)")
+    ref = t.get("scenario", "str")
+    require(t.key("scenario"), ref, bool(ref.strip()), "a built-in scenario name or a path to a .toml file")
     if ref in builtin_names() and "/" not in ref and not ref.endswith(".toml"):
         scenario_ref = ref
     else:
         p = Path(ref).expanduser()
-        p = p if p.is_absolute() else base / p
-        if not p.is_file():
-            raise _err(source, f"{key}.scenario", ref, "a built-in scenario (" + ", ".join(builtin_names())
-                       + ") or the path of an existing .toml file (relative to the suite file)")
+        p = p if p.is_absolute() else path.parent / p
+        require(t.key("scenario"), ref, p.is_file(), "a built-in scenario (" + ", ".join(builtin_names())
+                + ") or the path of an existing .toml file (relative to the suite file)")
         scenario_ref = str(p.resolve())
-    name = raw.get("name")
-    if name is None:
-        name = re.sub(r"[^A-Za-z0-9_+-]", "_", Path(ref).stem if ref.endswith(".toml") else ref)
-    elif not isinstance(name, str) or not _CASE_NAME_RE.match(name):
-        raise _err(source, f"{key}.name", name, "a name of letters, digits, '_', '+' and '-' "
-                   "(it names the test cases and the case's output folder)")
-    description = raw.get("description", "")
-    if not isinstance(description, str):
-        raise _err(source, f"{key}.description", description, "a string")
-    overrides = raw.get("set", [])
-    if not isinstance(overrides, list):
-        raise _err(source, f"{key}.set", overrides, 'a list of "KEY=VALUE" strings, '
-                   'e.g. ["reference.force.frequency_hz=20"]')
-    for j, o in enumerate(overrides):
-        if not isinstance(o, str):
-            raise _err(source, f"{key}.set[{j}]", o, 'a "KEY=VALUE" string')
-    duration = raw.get("duration_s")
+    name = t.get("name", "str", re.sub(r"[^A-Za-z0-9_+-]", "_", Path(ref).stem if ref.endswith(".toml") else ref))
+    require(t.key("name"), name, bool(_CASE_NAME_RE.match(name)), "a name of letters, digits, '_', '+' and '-' "
+            "(it names the test cases and the case's output folder)")
+    description = t.get("description", "str", "")
+    overrides = t.get("set", "strs", ())
+    duration = t.get("duration_s", "float", None)
     if duration is not None:
-        if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not math.isfinite(duration) \
-                or not 0 < duration <= 3600:
-            raise _err(source, f"{key}.duration_s", duration, "a duration in (0, 3600] s")
-        duration = float(duration)
-    checks = raw.get("scenario_checks", default_checks)
-    if not isinstance(checks, bool):
-        raise _err(source, f"{key}.scenario_checks", checks, "true or false")
-    raw_thresholds = raw.get("thresholds", {})
-    if not isinstance(raw_thresholds, dict):
-        raise _err(source, f"{key}.thresholds", raw_thresholds,
-                   'a table of metric = "OP NUMBER", e.g. { force_rms_error_pct = "<= 2" }')
+        require(t.key("duration_s"), duration, 0 < duration <= 3600, "a duration in (0, 3600] s")
+    checks = t.get("scenario_checks", "bool", default_checks)
+    raw_thresholds = t.sub("thresholds")
 
-    where = f"{source}: {key} ('{name}')"
+    where = f"{path}: {t.path} ('{name}')"
     try:
         scenario = load_scenario(scenario_ref, overrides)
         if duration is not None:
             scenario = scenario.with_duration(duration)
-            if scenario.transient_s >= scenario.duration_s:
-                raise ScenarioError(f"{key}.duration_s", duration, f"a duration longer than the scenario's "
-                                    f"metrics.transient_s ({scenario.transient_s:g} s)")
+            require(t.key("duration_s"), duration, scenario.transient_s < scenario.duration_s,
+                    f"a duration longer than the scenario's metrics.transient_s ({scenario.transient_s:g} s)")
     except ScenarioError as exc:
-        raise SuiteError(exc.key, exc.given, exc.expected, source=where, message=f"{where}: {exc}") from None
+        raise SuiteError(exc.key, exc.given, exc.expected, source=where, message=str(exc)) from None
 
     thresholds: list[Threshold] = []
-    for metric, value in raw_thresholds.items():
-        try:
-            thresholds += thresholds_mod.parse(f"{key}.thresholds.{metric}", metric, value)
-        except ScenarioError as exc:
-            raise SuiteError(exc.key, exc.given, exc.expected, source=source,
-                             message=f"{source}: {exc}") from None
+    for metric, value in raw_thresholds.data.items():
+        thresholds += thresholds_mod.parse(raw_thresholds.key(metric), metric, value)
     if checks:
-        for t in scenario.checks:
-            if not any((u.metric, u.op, u.value) == (t.metric, t.op, t.value) for u in thresholds):
-                thresholds.append(t)
-    if not thresholds:
-        raise _err(source, f"{key}.thresholds", raw_thresholds,
-                   "at least one threshold (the scenario has no [checks], or scenario_checks = false)")
+        for th in scenario.checks:
+            if not any((u.metric, u.op, u.value) == (th.metric, th.op, th.value) for u in thresholds):
+                thresholds.append(th)
+    require(raw_thresholds.path, raw_thresholds.data, bool(thresholds),
+            "at least one threshold (the scenario has no [checks], or scenario_checks = false)")
     names = metric_names(scenario)
     if names is not None:
-        for t in thresholds:
-            if t.metric not in names:
-                raise unknown_metric(source, f"{key}.thresholds.{t.metric}", t.metric, names)
+        for th in thresholds:
+            if th.metric not in names:
+                raise unknown_metric(raw_thresholds.key(th.metric), th.metric, names)
     return Case(name, scenario_ref, tuple(overrides), duration, tuple(thresholds), description,
                 None if names is None else tuple(names))
 
 
-def unknown_metric(source: str, key: str, metric: str, names: Iterable[str]) -> SuiteError:
+def unknown_metric(key: str, metric: str, names: Iterable[str], source: str | None = None) -> SuiteError:
     import difflib
 
     names = list(names)
     close = difflib.get_close_matches(metric, names, n=1, cutoff=0.6)
     hint = f"; did you mean '{close[0]}'?" if close else ""
     return SuiteError(key, metric, source=source,
-                      message=f"{source}: {key}: unknown metric '{metric}'{hint} (metrics of this "
+                      message=f"{key}: unknown metric '{metric}'{hint} (metrics of this "
                               f"scenario: {', '.join(compact_names(names))})")
 
 
@@ -496,13 +421,13 @@ def run_suite(suite: Suite, *, jobs: int = 1, out_dir: str | Path | None = None,
     for res in results:
         if res.error_kind == "input":
             raise SuiteError(res.case.name, source=str(suite.path),
-                             message=f"{suite.path}: case '{res.case.name}': {res.error}")
+                             message=f"case '{res.case.name}': {res.error}")
         if res.error is None and res.case.metric_names is None:
             for t in res.case.thresholds:
                 if t.metric not in res.metrics:
                     i = suite.cases.index(res.case)
-                    raise unknown_metric(str(suite.path), f"case[{i}].thresholds.{t.metric}", t.metric,
-                                         res.metrics)
+                    raise unknown_metric(f"case[{i}].thresholds.{t.metric}", t.metric, res.metrics,
+                                         str(suite.path))
     return SuiteResult(suite, results, time.perf_counter() - t0, jobs, started)
 
 
@@ -634,10 +559,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if getattr(args, "list", False):
         for name in builtin_suites():
             try:
-                data = tomllib.loads((SUITE_DIR / f"{name}.toml").read_text())
+                data = read_toml(SUITE_DIR / f"{name}.toml", "SUITE")
                 desc = str(data.get("description", "")).strip().splitlines()[0] if data.get("description") else ""
                 ncases = len(data.get("case", []))
-            except (OSError, tomllib.TOMLDecodeError):
+            except ScenarioError:
                 desc, ncases = "(unreadable)", 0
             mark = " (default)" if name == DEFAULT_SUITE else ""
             print(f"{name:<8} {ncases:>2} cases  {desc}{mark}")

@@ -85,13 +85,13 @@ class Fault:
 
 def parse_faults(data: Any, duration_s: float, key: str = "faults") -> tuple[Fault, ...]:
     """Validate the `[[faults]]` array of tables; raises `ScenarioError` naming the key."""
-    from orthosim.sims.scenario import ScenarioError, _Table
+    from orthosim.sims.toml_table import ScenarioError, Table
 
     if not isinstance(data, list):
         raise ScenarioError(key, data, "an array of tables [[faults]]")
     out = []
     for i, item in enumerate(data):
-        t = _Table(item, f"{key}[{i}]")
+        t = Table(item, f"{key}[{i}]")
         kind = t.choice("kind", FAULT_KINDS)
         for name in t.data:
             for other, keys in _KIND_KEYS.items():

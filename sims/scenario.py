@@ -1,11 +1,11 @@
-"""Scenario files: TOML (stdlib `tomllib`) validated into typed, frozen dataclasses.
+"""Scenario files: TOML validated into typed, frozen dataclasses (through `toml_table.Table`).
 
 A scenario says which model to run, for how long, what the cylinder should do (desired force and
 stiffness), what the load does, which controller and sensors to use and which checks the run must pass.
 Built-ins live in `sims/scenarios/*.toml`; `orthosim list` prints their `description`.
 
-Every error is a `ScenarioError` (a `ValueError`) whose message names the dotted key, what was given and
-what is allowed; unknown keys are rejected with the closest valid name suggested. `load_scenario` also
+Every error is a `ScenarioError` (a `ValueError`, sims/toml_table.py) whose message names the dotted key,
+what was given and what is allowed; unknown keys are rejected with the closest valid name suggested. `load_scenario` also
 applies command-line overrides `key.path=value` (the value is a TOML literal; a bare word is a string).
 
 Times in seconds, frequencies in Hz, forces in N; stiffness in the file is in N/mm (the paper's unit,
@@ -16,7 +16,6 @@ names say so) and is converted to N/m by `reference.py`. The keys are documented
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import tomllib
 import typing
@@ -26,6 +25,9 @@ from pathlib import Path
 from typing import Any
 
 from orthosim.actuator import PLANT_KEYS
+from orthosim.sims import thresholds
+from orthosim.sims.thresholds import Threshold
+from orthosim.sims.toml_table import ScenarioError, Table, convert, read_toml, require, show
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 #: Built-in models by name; a scenario's `model` may also be a path to an MJCF file.
@@ -50,42 +52,6 @@ ESTIMATORS = ("bandpass", "wflc", "bmflc")
 INTEGRATORS = ("Euler", "RK4", "implicit", "implicitfast")
 #: How the plugin integrates its act (its act_integrator config key).
 ACT_INTEGRATORS = ("mujoco", "rosenbrock")
-
-
-class ScenarioError(ValueError):
-    """A scenario (file, built-in name or override) is invalid. The message names the dotted key."""
-
-    def __init__(self, key: str, given: Any = None, expected: str = "", *, source: str | None = None,
-                 message: str | None = None):
-        self.key = key
-        self.given = given
-        self.expected = expected
-        self.source = source
-        if message is None:
-            message = f"{key} = {_show(given)}: expected {expected}"
-        if source:
-            message = f"{source}: {message}"
-        super().__init__(message)
-
-    def __reduce__(self):
-        # whole across processes (a tune worker's error reaches the parent): the message as written
-        return _rebuilt_scenario_error, (self.key, self.given, self.expected, self.source, str(self))
-
-
-def _rebuilt_scenario_error(key, given, expected, source, message) -> ScenarioError:
-    err = ScenarioError(key, given, expected, message=message)
-    err.source = source
-    return err
-
-
-def _show(value: Any) -> str:
-    if isinstance(value, str):
-        return f'"{value}"'
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, dict):
-        return "a table"
-    return repr(value)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -196,7 +162,7 @@ class Scenario:
     sensors: tuple[tuple[str, Any], ...] = ()
     orthosis_mode: str = "active"
     plant: tuple[tuple[str, Any], ...] = ()
-    checks: tuple[Any, ...] = ()  # orthosim.sims.thresholds.Threshold, in file order
+    checks: tuple[Threshold, ...] = ()  # in file order
     source: str | None = None
     # the wearer and the tremor suppression (models with a wearer, e.g. forearm_orthosis)
     tremor: tuple[tuple[str, Any], ...] = ()  # fields of orthosim.sims.wearer.TremorConfig
@@ -271,97 +237,9 @@ class Scenario:
         return dataclasses.replace(self, orthosis_mode="off", baseline="none", checks=(), faults=())
 
 
-# ----------------------------------------------------------------------------------------------------
-# Reading tables with errors that name the key
-
-_REQUIRED = object()
-
-
-class _Table:
-    """A TOML table being validated: typed getters that name the dotted key in every error."""
-
-    def __init__(self, data: Any, path: str):
-        if not isinstance(data, dict):
-            raise ScenarioError(path or "scenario", data, "a table")
-        self.data = data
-        self.path = path
-
-    def key(self, name: str) -> str:
-        return f"{self.path}.{name}" if self.path else name
-
-    def has(self, name: str) -> bool:
-        return name in self.data
-
-    def sub(self, name: str) -> "_Table":
-        return _Table(self.data.get(name, {}), self.key(name))
-
-    def get(self, name: str, kind: str, default: Any = _REQUIRED) -> Any:
-        """kind: 'float', 'int', 'str', 'bool', 'floats' (a list of numbers)."""
-        if name not in self.data:
-            if default is _REQUIRED:
-                raise ScenarioError(self.key(name), message=f"{self.key(name)} is missing: expected "
-                                    f"{_KIND_TEXT[kind]}")
-            return default
-        return _convert(self.key(name), self.data[name], kind)
-
-    def choice(self, name: str, allowed: Sequence[str], default: Any = _REQUIRED) -> str:
-        value = self.get(name, "str", default)
-        if value not in allowed:
-            raise ScenarioError(self.key(name), value, "one of " + ", ".join(f'"{a}"' for a in allowed))
-        return value
-
-    def reject_unknown(self, valid: Sequence[str]) -> None:
-        for name in self.data:
-            if name not in valid:
-                raise ScenarioError(self.key(name), message=_unknown_message(self.key(name), name, valid))
-
-
-_KIND_TEXT = {"float": "a number", "int": "an integer", "str": "a string", "bool": "true or false",
-              "floats": "a list of numbers"}
-
-
-def _unknown_message(dotted: str, name: str, valid: Sequence[str]) -> str:
-    close = difflib.get_close_matches(name, list(valid), n=1, cutoff=0.5)
-    prefix = dotted[: -len(name)]
-    hint = f"; did you mean '{prefix}{close[0]}'?" if close else ""
-    return f"unknown key '{dotted}'{hint} (valid here: {', '.join(sorted(valid)) or 'none'})"
-
-
-def _convert(key: str, value: Any, kind: str) -> Any:
-    if kind == "float":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(key, value, "a number")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ScenarioError(key, value, "a finite number")
-        return value
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(key, value, "an integer")
-        return value
-    if kind == "str":
-        if not isinstance(value, str):
-            raise ScenarioError(key, value, "a string")
-        return value
-    if kind == "bool":
-        if not isinstance(value, bool):
-            raise ScenarioError(key, value, "true or false")
-        return value
-    if kind == "floats":
-        if not isinstance(value, list):
-            raise ScenarioError(key, value, "a list of numbers")
-        return tuple(_convert(f"{key}[{i}]", v, "float") for i, v in enumerate(value))
-    raise AssertionError(kind)
-
-
-def _range(key: str, value: Any, ok: bool, expected: str) -> None:
-    if not ok:
-        raise ScenarioError(key, value, expected)
-
-
 def _positive_time(key: str, value: Any) -> None:
-    _convert(key, value, "float")
-    _range(key, value, 0 < value <= 3600, "a duration in (0, 3600] s")
+    convert(key, value, "float")
+    require(key, value, 0 < value <= 3600, "a duration in (0, 3600] s")
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -382,15 +260,15 @@ _FORCE_KEYS = {
 MAX_FORCE_N = 100.0
 
 
-def _frequency(t: _Table, name: str, nyquist_hz: float) -> float:
+def _frequency(t: Table, name: str, nyquist_hz: float) -> float:
     """A required frequency, below the control Nyquist frequency."""
     f = t.get(name, "float")
-    _range(t.key(name), f, 0 < f < nyquist_hz,
+    require(t.key(name), f, 0 < f < nyquist_hz,
            f"a frequency in (0, {nyquist_hz:g}) Hz (below half the control rate)")
     return f
 
 
-def _force(t: _Table, nyquist_hz: float) -> ForceReference:
+def _force(t: Table, nyquist_hz: float) -> ForceReference:
     kind = t.choice("kind", FORCE_KINDS, "sine")
     valid = _FORCE_KEYS["common"] + _FORCE_KEYS[kind]
     for name in t.data:
@@ -400,9 +278,9 @@ def _force(t: _Table, nyquist_hz: float) -> ForceReference:
                                     f"{t.key('kind')} = \"{other}\" (kind is \"{kind}\")")
     t.reject_unknown(valid)
     amplitude = t.get("amplitude_n", "float", 0.0)
-    _range(t.key("amplitude_n"), amplitude, 0 <= amplitude <= MAX_FORCE_N, f"a value in [0, {MAX_FORCE_N:g}] N")
+    require(t.key("amplitude_n"), amplitude, 0 <= amplitude <= MAX_FORCE_N, f"a value in [0, {MAX_FORCE_N:g}] N")
     offset = t.get("offset_n", "float", 0.0)
-    _range(t.key("offset_n"), offset, abs(offset) <= MAX_FORCE_N, f"a value in [-{MAX_FORCE_N:g}, {MAX_FORCE_N:g}] N")
+    require(t.key("offset_n"), offset, abs(offset) <= MAX_FORCE_N, f"a value in [-{MAX_FORCE_N:g}, {MAX_FORCE_N:g}] N")
     values: dict[str, Any] = {"kind": kind, "amplitude_n": amplitude, "offset_n": offset}
     if kind == "sine":
         if amplitude > 0 or t.has("frequency_hz"):  # a constant force needs no frequency
@@ -412,28 +290,28 @@ def _force(t: _Table, nyquist_hz: float) -> ForceReference:
         values["end_hz"] = _frequency(t, "end_hz", nyquist_hz)
         if t.has("sweep_s"):
             sweep = t.get("sweep_s", "float")
-            _range(t.key("sweep_s"), sweep, 0 < sweep <= 3600, "a duration in (0, 3600] s")
+            require(t.key("sweep_s"), sweep, 0 < sweep <= 3600, "a duration in (0, 3600] s")
             values["sweep_s"] = sweep
     else:
         freqs = t.get("frequencies_hz", "floats")
-        _range(t.key("frequencies_hz"), list(freqs), len(freqs) > 0, "a non-empty list of frequencies")
+        require(t.key("frequencies_hz"), list(freqs), len(freqs) > 0, "a non-empty list of frequencies")
         for i, f in enumerate(freqs):
-            _range(f"{t.key('frequencies_hz')}[{i}]", f, 0 < f < nyquist_hz,
+            require(f"{t.key('frequencies_hz')}[{i}]", f, 0 < f < nyquist_hz,
                    f"a frequency in (0, {nyquist_hz:g}) Hz (below half the control rate)")
         cycles = t.get("cycles", "int", 6)
-        _range(t.key("cycles"), cycles, 1 <= cycles <= 1000, "an integer in [1, 1000]")
+        require(t.key("cycles"), cycles, 1 <= cycles <= 1000, "an integer in [1, 1000]")
         settle = t.get("settle_cycles", "int", 2)
-        _range(t.key("settle_cycles"), settle, 0 <= settle <= 1000, "an integer in [0, 1000]")
+        require(t.key("settle_cycles"), settle, 0 <= settle <= 1000, "an integer in [0, 1000]")
         values.update(frequencies_hz=freqs, cycles=cycles, settle_cycles=settle)
     return ForceReference(**values)
 
 
-def _stiffness(t: _Table, nyquist_hz: float) -> StiffnessReference:
+def _stiffness(t: Table, nyquist_hz: float) -> StiffnessReference:
     t.reject_unknown(("mean_n_per_mm", "amplitude_n_per_mm", "frequency_hz"))
     mean = t.get("mean_n_per_mm", "float", 1.1)
-    _range(t.key("mean_n_per_mm"), mean, 0 < mean <= 100, "a value in (0, 100] N/mm")
+    require(t.key("mean_n_per_mm"), mean, 0 < mean <= 100, "a value in (0, 100] N/mm")
     amplitude = t.get("amplitude_n_per_mm", "float", 0.0)
-    _range(t.key("amplitude_n_per_mm"), amplitude, 0 <= amplitude < mean,
+    require(t.key("amplitude_n_per_mm"), amplitude, 0 <= amplitude < mean,
            f"a value >= 0 and below mean_n_per_mm ({mean:g} N/mm)")
     freq = None
     if amplitude > 0 or t.has("frequency_hz"):
@@ -441,7 +319,7 @@ def _stiffness(t: _Table, nyquist_hz: float) -> StiffnessReference:
     return StiffnessReference(mean, amplitude, freq)
 
 
-def _load(t: _Table, nyquist_hz: float) -> LoadMotion:
+def _load(t: Table, nyquist_hz: float) -> LoadMotion:
     mode = t.choice("mode", LOAD_MODES, "hold")
     valid = ("mode", "position_m") + (("amplitude_m", "frequency_hz") if mode == "sine" else ())
     for name in ("amplitude_m", "frequency_hz"):
@@ -450,40 +328,40 @@ def _load(t: _Table, nyquist_hz: float) -> LoadMotion:
                                 f"{t.key('mode')} = \"sine\" (mode is \"{mode}\")")
     t.reject_unknown(valid)
     position = t.get("position_m", "float", 0.0)
-    _range(t.key("position_m"), position, abs(position) <= 1.0, "a position in [-1, 1] m")
+    require(t.key("position_m"), position, abs(position) <= 1.0, "a position in [-1, 1] m")
     if mode == "hold":
         return LoadMotion("hold", position)
     amplitude = t.get("amplitude_m", "float")
-    _range(t.key("amplitude_m"), amplitude, 0 <= amplitude <= 1.0, "a value in [0, 1] m")
+    require(t.key("amplitude_m"), amplitude, 0 <= amplitude <= 1.0, "a value in [0, 1] m")
     return LoadMotion("sine", position, amplitude, _frequency(t, "frequency_hz", nyquist_hz))
 
 
-def _physics(t: _Table) -> Physics:
+def _physics(t: Table) -> Physics:
     t.reject_unknown(("timestep_s", "integrator", "act_integrator", "act_substeps", "act_tolerance_pa"))
     timestep = t.get("timestep_s", "float", None)
     if timestep is not None:
-        _range(t.key("timestep_s"), timestep, 1e-7 <= timestep <= 1e-2, "a value in [1e-7, 1e-2] s")
+        require(t.key("timestep_s"), timestep, 1e-7 <= timestep <= 1e-2, "a value in [1e-7, 1e-2] s")
     integrator = t.get("integrator", "str", None)
     if integrator is not None:
-        _range(t.key("integrator"), integrator, integrator in INTEGRATORS,
+        require(t.key("integrator"), integrator, integrator in INTEGRATORS,
                "one of " + ", ".join(f'"{i}"' for i in INTEGRATORS))
     act_integrator = t.get("act_integrator", "str", None)
     if act_integrator is not None:
-        _range(t.key("act_integrator"), act_integrator, act_integrator in ACT_INTEGRATORS,
+        require(t.key("act_integrator"), act_integrator, act_integrator in ACT_INTEGRATORS,
                "one of " + ", ".join(f'"{i}"' for i in ACT_INTEGRATORS))
     substeps = t.get("act_substeps", "int", None)
     if substeps is not None:
-        _range(t.key("act_substeps"), substeps, 1 <= substeps <= 1000, "an integer in [1, 1000]")
+        require(t.key("act_substeps"), substeps, 1 <= substeps <= 1000, "an integer in [1, 1000]")
     tolerance = t.get("act_tolerance_pa", "float", None)
     if tolerance is not None:
-        _range(t.key("act_tolerance_pa"), tolerance, tolerance > 0 and math.isfinite(tolerance), "a value > 0 Pa")
+        require(t.key("act_tolerance_pa"), tolerance, tolerance > 0 and math.isfinite(tolerance), "a value > 0 Pa")
     if integrator == "RK4" and act_integrator == "rosenbrock":
         raise ScenarioError(t.key("act_integrator"), act_integrator,
                             '"mujoco" with physics.integrator = "RK4" (RK4 integrates the plugin\'s rates)')
     return Physics(timestep, integrator, act_integrator, substeps, tolerance)
 
 
-def _dataclass_table(t: _Table, cls: type, skip: Sequence[str] = ()) -> tuple[tuple[str, Any], ...]:
+def _dataclass_table(t: Table, cls: type, skip: Sequence[str] = ()) -> tuple[tuple[str, Any], ...]:
     """Validate a table against a dataclass's fields: names, types, and the dataclass's own checks."""
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init and f.name not in skip}
     t.reject_unknown(tuple(fields) + tuple(skip))
@@ -524,16 +402,16 @@ def _coerce_to_hint(key: str, value: Any, hint: Any) -> Any:
         raise ScenarioError(key, value, " or ".join(errors))
     if origin is typing.Literal:
         if value not in args:
-            raise ScenarioError(key, value, "one of " + ", ".join(_show(a) for a in args))
+            raise ScenarioError(key, value, "one of " + ", ".join(show(a) for a in args))
         return value
     if hint is float:
-        return _convert(key, value, "float")
+        return convert(key, value, "float")
     if hint is bool:
-        return _convert(key, value, "bool")
+        return convert(key, value, "bool")
     if hint is int:
-        return _convert(key, value, "int")
+        return convert(key, value, "int")
     if hint is str:
-        return _convert(key, value, "str")
+        return convert(key, value, "str")
     if origin in (tuple, list, Sequence):
         if not isinstance(value, list):
             raise ScenarioError(key, value, "a list")
@@ -548,10 +426,10 @@ def _coerce_to_hint(key: str, value: Any, hint: Any) -> Any:
 MAX_DELAY_TICKS = 100
 
 
-def _controller(t: _Table, default_delay: int = 0) -> ControllerSpec:
+def _controller(t: Table, default_delay: int = 0) -> ControllerSpec:
     kind = t.choice("type", CONTROLLER_TYPES, "backstepping")
     delay = t.get("delay_ticks", "int", default_delay)
-    _range(t.key("delay_ticks"), delay, 0 <= delay <= MAX_DELAY_TICKS,
+    require(t.key("delay_ticks"), delay, 0 <= delay <= MAX_DELAY_TICKS,
            f"an integer in [0, {MAX_DELAY_TICKS}] (control ticks between a sample and the valves)")
     options_cls = _controller_options_cls(t.key("type"), kind)
     if options_cls is None:  # no controllers installed yet: keep the options unvalidated
@@ -579,14 +457,14 @@ def _sensor_config_cls():
     return SensorConfig
 
 
-def _sensors(t: _Table) -> tuple[tuple[str, Any], ...]:
+def _sensors(t: Table) -> tuple[tuple[str, Any], ...]:
     cls = _sensor_config_cls()
     if cls is None:
         return tuple(t.data.items())
     return _dataclass_table(t, cls)
 
 
-def _plant(t: _Table, world: str) -> tuple[tuple[str, Any], ...]:
+def _plant(t: Table, world: str) -> tuple[tuple[str, Any], ...]:
     """`[plant]`, with the realistic world's plant-side keys under the file's (`uncertainty.REALISTIC_PLANT`)."""
     from orthosim.actuator import CONFIG_KEYS, PneumaticParams
     from orthosim.actuator.params import plant_value
@@ -608,9 +486,8 @@ def _plant(t: _Table, world: str) -> tuple[tuple[str, Any], ...]:
     return tuple(values.items())
 
 
-def _checks(t: _Table) -> tuple[Any, ...]:
+def _checks(t: Table) -> tuple[Threshold, ...]:
     """`[checks]`: `metric = "OP NUMBER"` or a list of them (sims/thresholds.py), metrics of CHECKABLE_METRICS."""
-    from orthosim.sims import thresholds
     from orthosim.sims.metrics import CHECKABLE_METRICS
 
     for name, raw in t.data.items():
@@ -624,14 +501,11 @@ def validate(data: Mapping[str, Any], *, default_name: str = "scenario", source:
     try:
         return _validate(data, default_name, source)
     except ScenarioError as exc:
-        if source and exc.source is None:
-            raise ScenarioError(exc.key, exc.given, exc.expected, source=source,
-                                message=str(exc)) from None
-        raise
+        raise (exc.sourced(source) if source else exc) from None
 
 
 def _validate(data: Mapping[str, Any], default_name: str, source: str | None) -> Scenario:
-    top = _Table(dict(data), "")
+    top = Table(dict(data), "")
     top.reject_unknown(_TOP_KEYS)
     name = top.get("name", "str", default_name)
     description = top.get("description", "str", "")
@@ -642,11 +516,11 @@ def _validate(data: Mapping[str, Any], default_name: str, source: str | None) ->
     duration = top.get("duration_s", "float")
     _positive_time("duration_s", duration)
     seed = top.get("seed", "int", 0)
-    _range("seed", seed, 0 <= seed < 2**63, "an integer in [0, 2^63)")
+    require("seed", seed, 0 <= seed < 2**63, "an integer in [0, 2^63)")
     rate = top.get("control_rate_hz", "float", 2000.0)
-    _range("control_rate_hz", rate, 10 <= rate <= 1e6, "a rate in [10, 1e6] Hz")
+    require("control_rate_hz", rate, 10 <= rate <= 1e6, "a rate in [10, 1e6] Hz")
     settle = top.get("settle_s", "float", 0.2)
-    _range("settle_s", settle, 0 <= settle <= 60, "a duration in [0, 60] s")
+    require("settle_s", settle, 0 <= settle <= 60, "a duration in [0, 60] s")
     nyquist = rate / 2
 
     wearer = model in WEARER_MODELS
@@ -662,11 +536,11 @@ def _validate(data: Mapping[str, Any], default_name: str, source: str | None) ->
     metrics.reject_unknown(("transient_s", "lock_on_s") if wearer else ("transient_s",))
     lock_on = metrics.get("lock_on_s", "float", 2.0)
     if wearer:
-        _range("metrics.lock_on_s", lock_on, 0 <= lock_on < duration,
+        require("metrics.lock_on_s", lock_on, 0 <= lock_on < duration,
                f"a time in [0, duration_s = {duration:g}) s")
     # wearer runs: air, peak force and clipping use the lock-on window too unless told otherwise
     transient = metrics.get("transient_s", "float", lock_on if wearer else 0.5)
-    _range("metrics.transient_s", transient, 0 <= transient < duration,
+    require("metrics.transient_s", transient, 0 <= transient < duration,
            f"a time in [0, duration_s = {duration:g}) s")
 
     reference = top.sub("reference")
@@ -709,7 +583,7 @@ def _world_delay(world: str) -> int:
     return REALISTIC_DELAY_TICKS
 
 
-def _robustness(top: _Table, duration_s: float, world: str, wearer: bool) -> dict[str, Any]:
+def _robustness(top: Table, duration_s: float, world: str, wearer: bool) -> dict[str, Any]:
     """`[uncertainty]` (with the realistic world's ranges under it) and `[[faults]]` (sims/uncertainty.py,
     sims/faults.py), only when given."""
     out: dict[str, Any] = {}
@@ -744,17 +618,17 @@ def _estimator_options_cls(key: str, kind: str):
         raise ScenarioError(key, kind, f"an estimator the estimation package knows ({exc})") from None
 
 
-def _typed_table(t: _Table, cls) -> tuple[tuple[str, Any], ...]:
+def _typed_table(t: Table, cls) -> tuple[tuple[str, Any], ...]:
     """Validate against `cls` (a dataclass) if it is available, else keep the table as given."""
     return tuple(t.data.items()) if cls is None else _dataclass_table(t, cls)
 
 
-def _made(t: _Table, cls):
+def _made(t: Table, cls):
     """An instance of a suppression options dataclass from a validated table."""
     return cls(**dict(_dataclass_table(t, cls)))
 
 
-def _wearer(top: _Table, orthosis: _Table) -> dict[str, Any]:
+def _wearer(top: Table, orthosis: Table) -> dict[str, Any]:
     """[tremor], [voluntary], [orthosis] strategy/estimator/profile/cancel and baseline."""
     from orthosim.control.suppression import CancelGains, StiffnessProfile
     from orthosim.control.torque_observer import TorqueOptions
@@ -765,9 +639,9 @@ def _wearer(top: _Table, orthosis: _Table) -> dict[str, Any]:
     raw = orthosis.data.get("estimator", {})
     if isinstance(raw, str):
         raw = {"kind": raw}
-    est = _Table(raw, orthosis.key("estimator"))
+    est = Table(raw, orthosis.key("estimator"))
     kind = est.choice("kind", ESTIMATORS, "wflc")
-    est_opts = _Table({k: v for k, v in est.data.items() if k != "kind"}, est.path)
+    est_opts = Table({k: v for k, v in est.data.items() if k != "kind"}, est.path)
     options_cls = _estimator_options_cls(est.key("kind"), kind)
     baseline = top.get("baseline", "str", "auto")
     if not baseline.strip():
@@ -845,19 +719,6 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
             node = child
         node[parts[-1]] = value
     return data
-
-
-def read_toml(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise ScenarioError("scenario", str(path), f"a readable file ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise ScenarioError("scenario", str(path), "a UTF-8 text file") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError("scenario", message=f"{path}: malformed TOML: {exc}") from None
 
 
 def load_scenario(name_or_path: str | Path | None = None, overrides: Sequence[str] = ()) -> Scenario:

@@ -66,9 +66,9 @@ _RANGES = {"along_n_per_mm": (0.01, 100.0), "across_n_per_mm": (0.01, 100.0),
 
 def parse(table: Any, key: str = "cuffs") -> Cuffs:
     """Validate a `[cuffs]` table; raises `ScenarioError` naming the key."""
-    from orthosim.sims.scenario import ScenarioError, _Table
+    from orthosim.sims.toml_table import ScenarioError, Table
 
-    t = _Table(table, key)
+    t = Table(table, key)
     t.reject_unknown(("compliant",) + tuple(_RANGES))
     values: dict[str, Any] = {"compliant": t.get("compliant", "bool", False)}
     for name, (lo, hi) in _RANGES.items():

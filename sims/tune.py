@@ -29,12 +29,13 @@ import math
 import os
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from orthosim.sims.toml_table import ScenarioError, Table, read_toml, require
 
 if TYPE_CHECKING:  # the parser is built in sims/cli.py
     import argparse
@@ -52,8 +53,8 @@ TRADE = ("tremor_reduction_fundamental_db", "resistance_n_rms", "air_mean_slpm")
 TUNABLE_TABLES = ("profile", "cancel", "torque")
 
 
-class TuningError(ValueError):
-    """A bad tuning file or argument; the message names the key."""
+class TuningError(ScenarioError):
+    """A bad tuning file or argument; the message names the key (or the argument)."""
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -82,95 +83,77 @@ class Tuning:
         return objective(metrics, self.weights, self.unstable_penalty, self.checks_penalty)
 
 
-def _number(key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise TuningError(f"{key} = {value!r}: expected a finite number")
-    return float(value)
-
-
-def _seeds(key: str, value: Any) -> list[int]:
-    if not isinstance(value, list) or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0
-                                              for v in value):
-        raise TuningError(f"{key} = {value!r}: expected a list of integers >= 0")
-    return list(value)
-
-
 def load_tuning(path: str | Path | None = None) -> Tuning:
-    """The default tuning file, with the tables/keys of `path` (if given) replacing its own."""
-    data = tomllib.loads(DEFAULT_TUNING.read_text())
-    source = str(DEFAULT_TUNING)
-    if path is not None:
-        path = Path(path)
-        try:
-            user = tomllib.loads(path.read_text())
-        except OSError as exc:
-            raise TuningError(f"tuning file {path}: cannot read ({exc.strerror})") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise TuningError(f"tuning file {path}: malformed TOML: {exc}") from None
-        source = str(path)
-        for key, value in user.items():
-            if key not in data:
-                raise TuningError(f"'{key}': unknown table (expected one of {', '.join(data)})")
-            if not isinstance(value, dict):
-                raise TuningError(f"'{key}': expected a table")
-            if key in ("weights", "bounds"):
-                data[key] = value
-            else:
-                for sub in value:
-                    if sub not in data[key]:
-                        raise TuningError(f"'{key}.{sub}': unknown key (expected one of "
-                                          f"{', '.join(data[key])})")
-                data[key].update(value)
-    weights = {}
-    for k, v in data["weights"].items():
-        if k not in WEIGHTABLE:
-            raise TuningError(f"'weights.{k}': not a metric that can be weighted (expected one of "
-                              f"{', '.join(WEIGHTABLE)})")
-        weights[k] = _number(f"weights.{k}", v)
-    if not weights:
-        raise TuningError("'weights': expected at least one weight")
+    """The default tuning file, with the tables/keys of `path` (if given) replacing its own. Raises
+    `TuningError` (a `ScenarioError`) naming the file and the key."""
+    data = read_toml(DEFAULT_TUNING, "--tuning")
+    source = str(DEFAULT_TUNING if path is None else path)
+    try:
+        if path is not None:
+            _merge(data, Table(read_toml(Path(path), "--tuning"), ""))
+        return _tuning(Table(data, ""), source)
+    except ScenarioError as exc:
+        raise exc.sourced(source, TuningError) from None
+
+
+def _merge(data: dict[str, Any], user: Table) -> None:
+    """A file's tables into the default's: `weights` and `bounds` whole, the others key by key."""
+    user.reject_unknown(tuple(data))
+    for name in user.data:
+        table = user.sub(name)
+        if name in ("weights", "bounds"):
+            data[name] = table.data
+        else:
+            table.reject_unknown(tuple(data[name]))
+            data[name].update(table.data)
+
+
+def _seeds(t: Table, name: str) -> list[int]:
+    seeds = t.get(name, "ints")
+    for i, v in enumerate(seeds):
+        require(f"{t.key(name)}[{i}]", v, v >= 0, "an integer >= 0")
+    return list(seeds)
+
+
+def _tuning(top: Table, source: str) -> Tuning:
+    w = top.sub("weights")
+    w.reject_unknown(WEIGHTABLE)
+    weights = {k: w.get(k, "float") for k in w.data}
+    require("weights", w.data, bool(weights), "at least one weight")
+    b = top.sub("bounds")
     bounds = {}
-    for k, v in data["bounds"].items():
-        if k.split(".")[:2] not in (["orthosis", t] for t in TUNABLE_TABLES) or k.count(".") != 2:
-            raise TuningError(f"'bounds.{k}': expected a key of "
-                              f"{', '.join('orthosis.' + t for t in TUNABLE_TABLES)}")
-        if not isinstance(v, list) or len(v) != 2:
-            raise TuningError(f"'bounds.{k}' = {v!r}: expected [low, high]")
-        lo, hi = _number(f"bounds.{k}", v[0]), _number(f"bounds.{k}", v[1])
-        if not lo < hi:
-            raise TuningError(f"'bounds.{k}' = {v!r}: expected low < high")
-        bounds[k] = (lo, hi)
-    if not bounds:
-        raise TuningError("'bounds': expected at least one parameter")
-    opt = data["optimizer"]
-    if opt.get("method") != "differential_evolution":
-        raise TuningError(f"'optimizer.method' = {opt.get('method')!r}: expected \"differential_evolution\"")
-    pop = opt["population"]
-    if isinstance(pop, bool) or not isinstance(pop, int) or pop < 5:
-        raise TuningError(f"'optimizer.population' = {pop!r}: expected an integer >= 5 (scipy needs more than 4)")
-    mut = opt["mutation"]
-    if not (isinstance(mut, list) and len(mut) == 2 and 0 <= _number("optimizer.mutation", mut[0])
-            <= _number("optimizer.mutation", mut[1]) < 2):
-        raise TuningError(f"'optimizer.mutation' = {mut!r}: expected [low, high] with 0 <= low <= high < 2")
-    rec = _number("optimizer.recombination", opt["recombination"])
-    if not 0 <= rec <= 1:
-        raise TuningError(f"'optimizer.recombination' = {rec!r}: expected a number in [0, 1]")
-    run = data["run"].get("overrides", [])
-    if not isinstance(run, list) or not all(isinstance(o, str) and "=" in o for o in run):
-        raise TuningError(f"'run.overrides' = {run!r}: expected a list of \"key=value\" strings")
-    checks_penalty = _number("penalty.failed_checks", data["penalty"]["failed_checks"])
-    if checks_penalty < 0:
-        raise TuningError(f"'penalty.failed_checks' = {checks_penalty!r}: expected a number >= 0")
-    protect = opt["protect_checks"]
-    if not isinstance(protect, bool):
-        raise TuningError(f"'optimizer.protect_checks' = {protect!r}: expected true or false")
-    top = opt["validate_top"]
-    if isinstance(top, bool) or not isinstance(top, int) or top < 1:
-        raise TuningError(f"'optimizer.validate_top' = {top!r}: expected an integer >= 1")
-    return Tuning(weights, bounds, _seeds("seeds.tune", data["seeds"]["tune"]),
-                  _seeds("seeds.held_out", data["seeds"]["held_out"]), pop, (float(mut[0]), float(mut[1])),
-                  rec, _number("penalty.unstable", data["penalty"]["unstable"]), list(run), source, checks_penalty,
-                  protect, _seeds("seeds.validate", data["seeds"]["validate"]), top)
+    for k in b.data:
+        parts = k.split(".")
+        if not (len(parts) == 3 and parts[0] == "orthosis" and parts[1] in TUNABLE_TABLES):
+            raise ScenarioError(b.key(k), message=f"{b.key(k)}: expected a parameter of "
+                                + ", ".join("orthosis." + t for t in TUNABLE_TABLES))
+        lo_hi = b.get(k, "floats")
+        require(b.key(k), b.data[k], len(lo_hi) == 2 and lo_hi[0] < lo_hi[1], "[low, high] with low < high")
+        bounds[k] = lo_hi
+    require("bounds", b.data, bool(bounds), "at least one parameter")
+    opt = top.sub("optimizer")
+    opt.choice("method", ("differential_evolution",))
+    pop = opt.get("population", "int")
+    require(opt.key("population"), pop, pop >= 5, "an integer >= 5 (scipy needs more than 4)")
+    mut = opt.get("mutation", "floats")
+    require(opt.key("mutation"), list(mut), len(mut) == 2 and 0 <= mut[0] <= mut[1] < 2,
+            "[low, high] with 0 <= low <= high < 2")
+    rec = opt.get("recombination", "float")
+    require(opt.key("recombination"), rec, 0 <= rec <= 1, "a number in [0, 1]")
+    protect = opt.get("protect_checks", "bool")
+    top_n = opt.get("validate_top", "int")
+    require(opt.key("validate_top"), top_n, top_n >= 1, "an integer >= 1")
+    run = top.sub("run")
+    overrides = run.get("overrides", "strs", ())
+    for i, o in enumerate(overrides):
+        require(f"{run.key('overrides')}[{i}]", o, "=" in o, 'a "key=value" string')
+    penalty = top.sub("penalty")
+    unstable = penalty.get("unstable", "float")
+    checks_penalty = penalty.get("failed_checks", "float")
+    require(penalty.key("failed_checks"), checks_penalty, checks_penalty >= 0, "a number >= 0")
+    seeds = top.sub("seeds")
+    return Tuning(weights, bounds, _seeds(seeds, "tune"), _seeds(seeds, "held_out"), pop, mut, rec, unstable,
+                  list(overrides), source, checks_penalty, protect, _seeds(seeds, "validate"), top_n)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -471,7 +454,7 @@ def dump_toml(data: dict[str, Any], header: str = "") -> str:
 
 def scenario_file(name: str, overrides: list[str], title: str) -> str:
     """The scenario file `name` (built-in or path) with `overrides` applied, as TOML text."""
-    from orthosim.sims.scenario import apply_overrides, read_toml, resolve
+    from orthosim.sims.scenario import apply_overrides, resolve
 
     path = resolve(name)
     data = apply_overrides(read_toml(path), overrides)
@@ -577,8 +560,8 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
     hi = np.array([tuning.bounds[k][1] for k in keys])
     x_default = default_point(scenarios[0], keys, tuning.run_overrides)
     if budget < tuning.population:
-        raise TuningError(f"--budget {budget}: expected at least optimizer.population = {tuning.population} "
-                          "candidates (one generation)")
+        raise TuningError("--budget", budget, f"at least optimizer.population = {tuning.population} candidates "
+                          "(one generation)")
     pop = tuning.population
     generations = max(0, budget // pop - 1)
     init = qmc.LatinHypercube(d=len(keys), seed=seed).random(pop) * (hi - lo) + lo
@@ -725,7 +708,7 @@ def make_executor(kind: str, scheduler: str | None = None, workers: int | None =
     batch on one thread), inline (this process, one batch per generation on every CPU) or dask (a
     `distributed.Client`'s concurrent.futures executor, one chunk per worker thread, one thread each)."""
     if workers is not None and (kind != "local" or workers < 1):
-        raise TuningError(f"--workers {workers}: expected an integer >= 1, with --executor local")
+        raise TuningError("--workers", workers, "an integer >= 1, with --executor local")
     if kind == "inline":
         return Workers(InlineExecutor(), 1, 0, lambda ok: None)
     if kind == "local":
@@ -737,9 +720,11 @@ def make_executor(kind: str, scheduler: str | None = None, workers: int | None =
     try:
         from distributed import Client
     except ImportError:
-        raise TuningError("--executor dask needs Dask distributed: pip install 'orthosim[dask]'") from None
+        raise TuningError("--executor", message="--executor dask needs Dask distributed: "
+                          "pip install 'orthosim[dask]'") from None
     if not scheduler:
-        raise TuningError("--executor dask: expected --scheduler ADDRESS (e.g. tcp://host:8786)")
+        raise TuningError("--scheduler", message="--executor dask: expected --scheduler ADDRESS "
+                          "(e.g. tcp://host:8786)")
     client = Client(scheduler)
     nthreads = sum(client.nthreads().values()) or 1
     return Workers(client.get_executor(pure=False), nthreads, 1, lambda ok: client.close())
@@ -747,7 +732,6 @@ def make_executor(kind: str, scheduler: str | None = None, workers: int | None =
 
 def cmd_tune(args: argparse.Namespace) -> int:
     from orthosim.sims.loop import RunError
-    from orthosim.sims.scenario import ScenarioError
 
     def error(msg: str, code: int) -> int:
         print(f"orthosim tune: error: {msg}", file=sys.stderr)
@@ -756,7 +740,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     workers, ok = None, False
     try:
         if args.budget < 4:
-            raise TuningError(f"--budget {args.budget}: expected at least 4 candidates")
+            raise TuningError("--budget", args.budget, "at least 4 candidates")
         tuning = load_tuning(args.tuning)
         workers = make_executor(args.executor, args.scheduler, args.workers)
         out = args.out or Path("runs") / "tune"
@@ -764,7 +748,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
                        executor=workers.executor, chunks=workers.chunks, nthread=workers.nthread,
                        bar=TuneBar(args.budget))
         ok = True
-    except (TuningError, ScenarioError) as exc:
+    except ScenarioError as exc:  # a TuningError too
         return error(str(exc), 2)
     except (RunError, RuntimeError, OSError) as exc:
         return error(str(exc), 1)

@@ -195,9 +195,9 @@ _FACTOR_FIELDS = frozenset(name for name, _, law in SLOTS if law in _MULTIPLIERS
 
 def parse(table: Any, key: str = "uncertainty") -> Uncertainty:
     """Validate a `[uncertainty]` table; raises `ScenarioError` naming the key."""
-    from orthosim.sims.scenario import ScenarioError, _Table
+    from orthosim.sims.toml_table import ScenarioError, Table
 
-    t = _Table(table, key)
+    t = Table(table, key)
     t.reject_unknown(KEYS)
     values: dict[str, Any] = {}
     if t.has("seed"):

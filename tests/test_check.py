@@ -139,7 +139,7 @@ BAD_SUITES = [
     ("[[case]]\nscenario = 'paper-fig4'\nset = ['controller.type=lqr']\n", "controller.type", "lqr"),
     ("[[case]]\nscenario = 'paper-fig4'\nduration_s = -1\n", "case[0].duration_s", "(0, 3600]"),
     ("[[case]]\nscenario = 'paper-fig4'\nduration_s = 0.3\n", "case[0].duration_s", "transient_s"),
-    ("[[case]]\nscenario = 'paper-fig4'\nduration_s = '2'\n", "case[0].duration_s", "(0, 3600]"),
+    ("[[case]]\nscenario = 'paper-fig4'\nduration_s = '2'\n", "case[0].duration_s", "a number"),
     ("[[case]]\nscenario = 'paper-fig4'\nname = 'a b'\n", "case[0].name", "letters"),
     ("[[case]]\nscenario = 'paper-fig4'\n[[case]]\nscenario = 'paper-fig4'\n", "case[1].name", "case[0] has it"),
     ("[[case]]\nscenario = 'paper-fig4'\nscenario_checks = false\n", "case[0].thresholds", "at least one"),
