@@ -24,30 +24,25 @@ from __future__ import annotations
 
 import json
 import math
-import operator
 import re
 import sys
 import time
 import traceback
-import tomllib
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, IO
 
+from orthosim.sims import thresholds as thresholds_mod
 from orthosim.sims.parallel import run_ordered
-from orthosim.sims.scenario import ScenarioError
+from orthosim.sims.thresholds import Threshold, fmt_value
+from orthosim.sims.toml_table import ScenarioError, Table, read_toml, require
 
 if TYPE_CHECKING:  # the parser is built in sims/cli.py
     import argparse
 
 SUITE_DIR = Path(__file__).resolve().parent / "suites"
 DEFAULT_SUITE = "default"
-#: Threshold operators (ASCII; ≤ and ≥ are accepted as spellings of <= and >=).
-OPERATORS = {"<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
-_OPPOSITE = {"<=": ">", "<": ">=", ">=": "<", ">": "<="}
-_UNICODE_OPS = {"≤": "<=", "≥": ">="}
-_THRESHOLD_RE = re.compile(r"^\s*(<=|>=|<|>|≤|≥)\s*(\S+)\s*$")
 _CASE_NAME_RE = re.compile(r"^[A-Za-z0-9_+-]+$")
 #: metrics.json entries that are not metrics (the scenario echoed back, the scenario's own verdicts).
 _NOT_METRICS = ("scenario_config", "checks", "passed", "stable")
@@ -62,48 +57,9 @@ _CASE_KEYS = ("name", "description", "scenario", "set", "duration_s", "threshold
 class SuiteError(ScenarioError):
     """A suite file, or a case in it, is invalid. The message names the key (e.g. `case[2].thresholds`)."""
 
-    def __init__(self, key: str, given: Any = None, expected: str = "", *, source: str | None = None,
-                 message: str | None = None):
-        if message is not None and source and message.startswith(source):
-            super().__init__(key, given, expected, message=message)  # the message names the file already
-            self.source = source
-        else:
-            super().__init__(key, given, expected, source=source, message=message)
-
 
 # ----------------------------------------------------------------------------------------------------
 # Suites
-
-
-@dataclass(frozen=True)
-class Threshold:
-    """`metric op value`, e.g. force_rms_error_pct <= 2. `source`: "suite" or "scenario" ([checks])."""
-
-    metric: str
-    op: str
-    value: float
-    text: str  # the threshold as written, e.g. "2" (for messages: no float noise)
-    source: str = "suite"
-
-    @property
-    def spec(self) -> str:
-        return f"{self.op} {self.text}"
-
-    def holds(self, measured: Any) -> bool:
-        """False for a missing, null or non-finite measurement (as the scenario's [checks] do)."""
-        if measured is None or isinstance(measured, bool) or not isinstance(measured, (int, float)):
-            return False
-        return math.isfinite(measured) and bool(OPERATORS[self.op](measured, self.value))
-
-    def message(self, measured: Any) -> str:
-        """`measured 2.31 > 2 (threshold <= 2)` on failure, `measured 0.33 (threshold <= 2)` on success."""
-        if measured is None:
-            return f"measured n/a ({self.metric} is null in metrics.json) (threshold {self.spec})"
-        if self.holds(measured):
-            return f"measured {fmt_value(measured)} (threshold {self.spec})"
-        if isinstance(measured, float) and not math.isfinite(measured):
-            return f"measured {measured} (not finite) (threshold {self.spec})"
-        return f"measured {fmt_value(measured)} {_OPPOSITE[self.op]} {self.text} (threshold {self.spec})"
 
 
 @dataclass(frozen=True)
@@ -120,11 +76,7 @@ class Case:
 
     def test_names(self) -> list[str]:
         """`<case>::<metric>`; a metric with several thresholds gets `<case>::<metric>[<op> <value>]`."""
-        counts: dict[str, int] = {}
-        for t in self.thresholds:
-            counts[t.metric] = counts.get(t.metric, 0) + 1
-        return [f"{self.name}::{t.metric}" + (f"[{t.spec}]" if counts[t.metric] > 1 else "")
-                for t in self.thresholds]
+        return [f"{self.name}::{n}" for n in thresholds_mod.names(self.thresholds)]
 
 
 @dataclass(frozen=True)
@@ -151,200 +103,100 @@ def resolve_suite(name_or_path: str | Path | None) -> Path:
                      + ") or the path of an existing suite .toml file")
 
 
-def _show(value: Any) -> str:
-    if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, dict):
-        return "a table"
-    return repr(value)
-
-
-def _err(source: str, key: str, given: Any, expected: str) -> SuiteError:
-    return SuiteError(key, given, expected, source=source,
-                      message=f"{source}: {key} = {_show(given)}: expected {expected}")
-
-
-def _reject_unknown(source: str, prefix: str, table: dict, valid: Sequence[str]) -> None:
-    import difflib
-
-    for name in table:
-        if name not in valid:
-            close = difflib.get_close_matches(str(name), list(valid), n=1, cutoff=0.5)
-            hint = f"; did you mean '{prefix}{close[0]}'?" if close else ""
-            raise SuiteError(prefix + str(name), source=source,
-                             message=f"{source}: unknown key '{prefix}{name}'{hint} "
-                                     f"(valid here: {', '.join(valid)})")
-
-
-def parse_threshold(source: str, key: str, metric: str, raw: Any) -> list[Threshold]:
-    """A threshold value: a string "OP NUMBER" (OP one of <=, <, >=, >) or a list of such strings."""
-    items = raw if isinstance(raw, list) else [raw]
-    if not items:
-        raise _err(source, key, raw, 'a threshold string such as "<= 2" or a non-empty list of them')
-    out = []
-    for i, item in enumerate(items):
-        k = f"{key}[{i}]" if isinstance(raw, list) else key
-        if not isinstance(item, str):
-            number = isinstance(item, (int, float)) and not isinstance(item, bool)
-            example = f'"<= {item}"' if number else '"<= 2"'
-            raise _err(source, k, item, f'a string "OP NUMBER" with OP one of {", ".join(OPERATORS)}, '
-                       f"e.g. {example}")
-        m = _THRESHOLD_RE.match(item)
-        if not m:
-            raise _err(source, k, item, f'"OP NUMBER" with OP one of {", ".join(OPERATORS)} '
-                       f'(e.g. "<= 2", ">= -3")')
-        op, number = _UNICODE_OPS.get(m.group(1), m.group(1)), m.group(2)
-        try:
-            value = float(number)
-        except ValueError:
-            value = math.nan
-        if not math.isfinite(value):
-            raise _err(source, k, item, f"a finite number after '{op}'")
-        out.append(Threshold(metric, op, value, number))
-    return out
-
-
-def _scenario_thresholds(scenario) -> list[Threshold]:
-    """The scenario's `[checks]` (`<metric>_max` / `_min`) as thresholds."""
-    out = []
-    for key, limit in scenario.checks:
-        metric, bound = key.rsplit("_", 1)
-        out.append(Threshold(metric, "<=" if bound == "max" else ">=", float(limit), f"{limit:g}",
-                             source="scenario"))
-    return out
-
-
 def load_suite(name_or_path: str | Path | None = None) -> Suite:
     """Read and validate a suite: its keys, every case's scenario (loaded with its `set` and duration,
     so a bad scenario stops the suite before anything runs), thresholds and metric names.
     Raises `SuiteError` (a `ScenarioError`, a `ValueError`) naming the key."""
     path = resolve_suite(name_or_path)
-    source = str(path)
     try:
-        data = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except OSError as exc:
-        raise SuiteError("SUITE", str(path), f"a readable file ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise SuiteError("SUITE", str(path), "a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SuiteError("SUITE", source=source, message=f"{source}: malformed TOML: {exc}") from None
-    _reject_unknown(source, "", data, _TOP_KEYS)
-    name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name.strip():
-        raise _err(source, "name", name, "a non-empty string")
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise _err(source, "description", description, "a string")
-    default_checks = data.get("scenario_checks", True)
-    if not isinstance(default_checks, bool):
-        raise _err(source, "scenario_checks", default_checks, "true or false")
-    raw_cases = data.get("case")
-    if raw_cases is None:
-        raise SuiteError("case", source=source, message=f"{source}: no cases: expected at least one "
-                         "[[case]] table with a scenario")
-    if not isinstance(raw_cases, list) or not raw_cases or not all(isinstance(c, dict) for c in raw_cases):
-        raise _err(source, "case", raw_cases, "an array of [[case]] tables (at least one)")
+        return _suite(path, Table(read_toml(path, "SUITE"), ""))
+    except ScenarioError as exc:
+        raise exc.sourced(str(path), SuiteError) from None
+
+
+def _suite(path: Path, top: Table) -> Suite:
+    top.reject_unknown(_TOP_KEYS)
+    name = top.get("name", "str", path.stem)
+    require("name", name, bool(name.strip()), "a non-empty string")
+    description = top.get("description", "str", "")
+    default_checks = top.get("scenario_checks", "bool", True)
+    if not top.has("case"):
+        raise ScenarioError("case", message="no cases: expected at least one [[case]] table with a scenario")
     cases, seen = [], {}
-    for i, raw in enumerate(raw_cases):
-        case = _case(source, path.parent, i, raw, default_checks)
+    for i, t in enumerate(top.tables("case", "an array of [[case]] tables (at least one)")):
+        case = _case(path, t, default_checks)
         if case.name in seen:
-            raise _err(source, f"case[{i}].name", case.name,
-                       f"a name not used by another case (case[{seen[case.name]}] has it)")
+            raise ScenarioError(t.key("name"), case.name,
+                                f"a name not used by another case (case[{seen[case.name]}] has it)")
         seen[case.name] = i
         cases.append(case)
     return Suite(name, description, path, tuple(cases))
 
 
-def _case(source: str, base: Path, i: int, raw: dict, default_checks: bool) -> Case:
+def _case(path: Path, t: Table, default_checks: bool) -> Case:
     from orthosim.sims.scenario import builtin_names, load_scenario
 
-    key = f"case[{i}]"
-    _reject_unknown(source, f"{key}.", raw, _CASE_KEYS)
-    if "scenario" not in raw:
-        raise SuiteError(f"{key}.scenario", source=source, message=f"{source}: {key}.scenario is missing: "
-                         "expected a built-in scenario name or a path (relative to the suite file)")
-    ref = raw["scenario"]
-    if not isinstance(ref, str) or not ref.strip():
-        raise _err(source, f"{key}.scenario", ref, "a built-in scenario name or a path to a .toml file")
+    t.reject_unknown(_CASE_KEYS)
+    if not t.has("scenario"):
+        raise ScenarioError(t.key("scenario"), message=f"{t.key('scenario')} is missing: expected a built-in "
+                            "scenario name or a path (relative to the suite file)")
+    ref = t.get("scenario", "str")
+    require(t.key("scenario"), ref, bool(ref.strip()), "a built-in scenario name or a path to a .toml file")
     if ref in builtin_names() and "/" not in ref and not ref.endswith(".toml"):
         scenario_ref = ref
     else:
         p = Path(ref).expanduser()
-        p = p if p.is_absolute() else base / p
-        if not p.is_file():
-            raise _err(source, f"{key}.scenario", ref, "a built-in scenario (" + ", ".join(builtin_names())
-                       + ") or the path of an existing .toml file (relative to the suite file)")
+        p = p if p.is_absolute() else path.parent / p
+        require(t.key("scenario"), ref, p.is_file(), "a built-in scenario (" + ", ".join(builtin_names())
+                + ") or the path of an existing .toml file (relative to the suite file)")
         scenario_ref = str(p.resolve())
-    name = raw.get("name")
-    if name is None:
-        name = re.sub(r"[^A-Za-z0-9_+-]", "_", Path(ref).stem if ref.endswith(".toml") else ref)
-    elif not isinstance(name, str) or not _CASE_NAME_RE.match(name):
-        raise _err(source, f"{key}.name", name, "a name of letters, digits, '_', '+' and '-' "
-                   "(it names the test cases and the case's output folder)")
-    description = raw.get("description", "")
-    if not isinstance(description, str):
-        raise _err(source, f"{key}.description", description, "a string")
-    overrides = raw.get("set", [])
-    if not isinstance(overrides, list):
-        raise _err(source, f"{key}.set", overrides, 'a list of "KEY=VALUE" strings, '
-                   'e.g. ["reference.force.frequency_hz=20"]')
-    for j, o in enumerate(overrides):
-        if not isinstance(o, str):
-            raise _err(source, f"{key}.set[{j}]", o, 'a "KEY=VALUE" string')
-    duration = raw.get("duration_s")
+    name = t.get("name", "str", re.sub(r"[^A-Za-z0-9_+-]", "_", Path(ref).stem if ref.endswith(".toml") else ref))
+    require(t.key("name"), name, bool(_CASE_NAME_RE.match(name)), "a name of letters, digits, '_', '+' and '-' "
+            "(it names the test cases and the case's output folder)")
+    description = t.get("description", "str", "")
+    overrides = t.get("set", "strs", ())
+    duration = t.get("duration_s", "float", None)
     if duration is not None:
-        if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not math.isfinite(duration) \
-                or not 0 < duration <= 3600:
-            raise _err(source, f"{key}.duration_s", duration, "a duration in (0, 3600] s")
-        duration = float(duration)
-    checks = raw.get("scenario_checks", default_checks)
-    if not isinstance(checks, bool):
-        raise _err(source, f"{key}.scenario_checks", checks, "true or false")
-    raw_thresholds = raw.get("thresholds", {})
-    if not isinstance(raw_thresholds, dict):
-        raise _err(source, f"{key}.thresholds", raw_thresholds,
-                   'a table of metric = "OP NUMBER", e.g. { force_rms_error_pct = "<= 2" }')
+        require(t.key("duration_s"), duration, 0 < duration <= 3600, "a duration in (0, 3600] s")
+    checks = t.get("scenario_checks", "bool", default_checks)
+    raw_thresholds = t.sub("thresholds")
 
-    where = f"{source}: {key} ('{name}')"
+    where = f"{path}: {t.path} ('{name}')"
     try:
         scenario = load_scenario(scenario_ref, overrides)
         if duration is not None:
             scenario = scenario.with_duration(duration)
-            if scenario.transient_s >= scenario.duration_s:
-                raise ScenarioError(f"{key}.duration_s", duration, f"a duration longer than the scenario's "
-                                    f"metrics.transient_s ({scenario.transient_s:g} s)")
+            require(t.key("duration_s"), duration, scenario.transient_s < scenario.duration_s,
+                    f"a duration longer than the scenario's metrics.transient_s ({scenario.transient_s:g} s)")
     except ScenarioError as exc:
-        raise SuiteError(exc.key, exc.given, exc.expected, source=where, message=f"{where}: {exc}") from None
+        raise SuiteError(exc.key, exc.given, exc.expected, source=where, message=str(exc)) from None
 
     thresholds: list[Threshold] = []
-    for metric, value in raw_thresholds.items():
-        thresholds += parse_threshold(source, f"{key}.thresholds.{metric}", metric, value)
+    for metric, value in raw_thresholds.data.items():
+        thresholds += thresholds_mod.parse(raw_thresholds.key(metric), metric, value)
     if checks:
-        for t in _scenario_thresholds(scenario):
-            if not any((u.metric, u.op, u.value) == (t.metric, t.op, t.value) for u in thresholds):
-                thresholds.append(t)
-    if not thresholds:
-        raise _err(source, f"{key}.thresholds", raw_thresholds,
-                   "at least one threshold (the scenario has no [checks], or scenario_checks = false)")
+        for th in scenario.checks:
+            if not any((u.metric, u.op, u.value) == (th.metric, th.op, th.value) for u in thresholds):
+                thresholds.append(th)
+    require(raw_thresholds.path, raw_thresholds.data, bool(thresholds),
+            "at least one threshold (the scenario has no [checks], or scenario_checks = false)")
     names = metric_names(scenario)
     if names is not None:
-        for t in thresholds:
-            if t.metric not in names:
-                raise unknown_metric(source, f"{key}.thresholds.{t.metric}", t.metric, names)
+        for th in thresholds:
+            if th.metric not in names:
+                raise unknown_metric(raw_thresholds.key(th.metric), th.metric, names)
     return Case(name, scenario_ref, tuple(overrides), duration, tuple(thresholds), description,
                 None if names is None else tuple(names))
 
 
-def unknown_metric(source: str, key: str, metric: str, names: Iterable[str]) -> SuiteError:
+def unknown_metric(key: str, metric: str, names: Iterable[str], source: str | None = None) -> SuiteError:
     import difflib
 
     names = list(names)
     close = difflib.get_close_matches(metric, names, n=1, cutoff=0.6)
     hint = f"; did you mean '{close[0]}'?" if close else ""
     return SuiteError(key, metric, source=source,
-                      message=f"{source}: {key}: unknown metric '{metric}'{hint} (metrics of this "
+                      message=f"{key}: unknown metric '{metric}'{hint} (metrics of this "
                               f"scenario: {', '.join(compact_names(names))})")
 
 
@@ -569,13 +421,13 @@ def run_suite(suite: Suite, *, jobs: int = 1, out_dir: str | Path | None = None,
     for res in results:
         if res.error_kind == "input":
             raise SuiteError(res.case.name, source=str(suite.path),
-                             message=f"{suite.path}: case '{res.case.name}': {res.error}")
+                             message=f"case '{res.case.name}': {res.error}")
         if res.error is None and res.case.metric_names is None:
             for t in res.case.thresholds:
                 if t.metric not in res.metrics:
                     i = suite.cases.index(res.case)
-                    raise unknown_metric(str(suite.path), f"case[{i}].thresholds.{t.metric}", t.metric,
-                                         res.metrics)
+                    raise unknown_metric(f"case[{i}].thresholds.{t.metric}", t.metric, res.metrics,
+                                         str(suite.path))
     return SuiteResult(suite, results, time.perf_counter() - t0, jobs, started)
 
 
@@ -588,18 +440,6 @@ def _result(case: Case, r: dict[str, Any]) -> CaseResult:
 
 # ----------------------------------------------------------------------------------------------------
 # Output: table, JUnit XML, check.json
-
-
-def fmt_value(v: Any) -> str:
-    if v is None:
-        return "n/a"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            return str(v)
-        return f"{v:.4g}"
-    return str(v)
 
 
 def format_table(result: SuiteResult) -> str:
@@ -719,10 +559,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if getattr(args, "list", False):
         for name in builtin_suites():
             try:
-                data = tomllib.loads((SUITE_DIR / f"{name}.toml").read_text())
+                data = read_toml(SUITE_DIR / f"{name}.toml", "SUITE")
                 desc = str(data.get("description", "")).strip().splitlines()[0] if data.get("description") else ""
                 ncases = len(data.get("case", []))
-            except (OSError, tomllib.TOMLDecodeError):
+            except ScenarioError:
                 desc, ncases = "(unreadable)", 0
             mark = " (default)" if name == DEFAULT_SUITE else ""
             print(f"{name:<8} {ncases:>2} cases  {desc}{mark}")
