@@ -90,14 +90,11 @@ def fit_impedance(frequency_hz: np.ndarray, z: np.ndarray, use: np.ndarray | Non
         rows_im = np.c_[np.zeros_like(wb), wb, np.zeros_like(wb)] * scale[:, None]
         a = np.vstack([rows_re, rows_im])
         y = np.r_[zb.real * scale, zb.imag * scale]
-        if np.isfinite(fixed[b]):
-            y = y - a[:, 2] * fixed[b]
-            out[b, :2] = np.linalg.lstsq(a[:, :2], y, rcond=None)[0]
-            out[b, 2] = 0.0
-            out[b, 3] = math.sqrt(np.sum((a[:, :2] @ out[b, :2] - y) ** 2) / len(wb))
+        if np.isfinite(fixed[b]):  # k given: fit I and c to what is left
             out[b, 2] = fixed[b]
-            continue
-        out[b, :3] = np.linalg.lstsq(a, y, rcond=None)[0]
+            out[b, :2] = np.linalg.lstsq(a[:, :2], y - a[:, 2] * fixed[b], rcond=None)[0]
+        else:
+            out[b, :3] = np.linalg.lstsq(a, y, rcond=None)[0]
         out[b, 3] = math.sqrt(np.sum((a @ out[b, :3] - y) ** 2) / len(wb))
     return out[:, 0], out[:, 1], out[:, 2], out[:, 3]
 
