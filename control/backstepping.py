@@ -265,6 +265,8 @@ def _make_step_kernel(digest: str, predict: bool):
                 kb, krb = ahead(kb, krb, ka[b], span)
             pad, pbd, rad, rbd, acd, bcd, cl, _ = desired_one(dc, fb, frb, fa[b], kb, krb, ka[b],
                                                               xb, xdb, xdd[b])
+            if predict:  # `clipped` is the request of t_k's: its extrapolation may leave the box by a hair
+                cl = desired_one(dc, f[b], fr[b], fa[b], k[b], kr[b], ka[b], x[b], xd[b], xdd[b])[6]
             clipped[b] = cl
             va, vb = _k.chamber_volumes(cyl, xb)
             dva, dvb = _k.chamber_volume_rates(cyl, xb, xdb)

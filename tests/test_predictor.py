@@ -85,6 +85,17 @@ def test_the_predictor_restores_the_tremor_loops_force_tracking_with_a_delay():
     assert on < 0.35 * off
 
 
+def test_a_reachable_request_is_not_flagged_clipped_with_the_predictor():
+    """The tremor-band damper asks for the softest spring its force allows; with a tick of delay the
+    predictor extrapolates that request a tick ahead, a hair outside the reachable box, and tracks the
+    projection. `clipped` reports the request itself: none, as without the delay."""
+    damper = ["world=ideal", "orthosis.strategy=stiffness", *SHORT_TREMOR]
+    for delay in (0, 1):
+        m = run_scenario("tremor-severe", overrides=damper + [f"controller.delay_ticks={delay}"], rrd=False,
+                         baseline="none").metrics
+        assert m["clipped_fraction"] == 0.0, delay
+
+
 def test_the_predictor_follows_the_delay_and_does_nothing_without_one():
     """`predict_ticks` defaults to `controller.delay_ticks`; with no delay the run is the one with the
     predictor off (and that path is the golden sequences' of tests/test_fast_path.py)."""
