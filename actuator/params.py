@@ -2,7 +2,7 @@
 
 Every field name is the key of the `orthosim.pneumatic` MJCF plugin config that carries it (see
 docs/pneumatic.md), so a `PneumaticParams` can be read from and written to a model's `<config>` entries.
-Defaults are those of shared/PARAMETERS.md. Construction validates: a bad value raises `ValueError`
+Defaults and their sources: docs/parameters.md. Construction validates: a bad value raises `ValueError`
 naming the key, the value and the allowed range, with the same rules the C plugin applies at compile.
 """
 

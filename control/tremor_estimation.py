@@ -76,7 +76,7 @@ def _check_band(prefix, opts):
 
 @dataclass(frozen=True)
 class BandpassOptions:
-    """Band-pass estimator. Band 3–12 Hz: PARAMETERS.md design band."""
+    """Band-pass estimator. Band 3–12 Hz: the design band of docs/parameters.md."""
 
     decimation: int = 4
     highpass_hz: float = 3.0

@@ -14,7 +14,7 @@ estimator): see `SHARED_FIELDS`.
 
 Exactness: `Batch.step(nstep, stage=mjSTAGE_VEL)` leaves tendon lengths and velocities at the new state,
 as the single plant's `mj_step` + `mj_fwdPosition` + `mj_fwdVelocity`; the batch is bit-identical to a
-loop over MjData (DESIGN.md), and the Python side is elementwise over B, so member i reproduces the
+loop over MjData (`mujoco.batch`), and the Python side is elementwise over B, so member i reproduces the
 single run of its scenario (tests/test_batch.py holds this to 1e-12).
 
     sims = simulate_batch([scenario] * 16)              # list of loop.Simulation, one per member

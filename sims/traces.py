@@ -1,7 +1,7 @@
 """Per-tick traces of a run and their CSV form (`traces.csv`).
 
-One row per control tick, SI units, pressures absolute. The first columns are exactly DESIGN.md's
-contract (`TRACE_COLUMNS`, in that order); extra columns follow (`EXTRA_COLUMNS`).
+One row per control tick, SI units, pressures absolute. The first columns are the contract other tools
+read (`TRACE_COLUMNS`, in that order; docs/running.md); extra columns follow (`EXTRA_COLUMNS`).
 
 On the bench (`models/bench.xml`) the "joint the cylinder drives" is the load's slide joint: the
 `joint_angle_rad` / `joint_velocity_rad_s` columns then hold its position in m and velocity in m/s (the

@@ -2,7 +2,7 @@
 
 Everything is evaluated once for the whole run over the tick times (vectorised, fast); the closed loop
 indexes the (T, B) tables. docs/tremor.md ("Tremor and voluntary models") gives the equations and the
-sources of every default (shared/PARAMETERS.md, "Essential tremor").
+sources of every default (docs/parameters.md, "Essential tremor").
 
 Tremor kinds (`TremorConfig.kind`):
 
@@ -58,8 +58,8 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 TREMOR_KINDS = ("model", "noise", "replay")
 TREMOR_COLUMNS = ("torque_nm", "angle_rad")
 VOLUNTARY_KINDS = ("hold", "sine", "min_jerk", "replay")
-TREMOR_BAND_HZ = (3.0, 12.0)  # PARAMETERS.md design band
-VOLUNTARY_MAX_HZ = 2.0  # PARAMETERS.md: voluntary motion below 2 Hz
+TREMOR_BAND_HZ = (3.0, 12.0)  # the design band (docs/parameters.md)
+VOLUNTARY_MAX_HZ = 2.0  # voluntary motion below 2 Hz (docs/parameters.md)
 _NOISE_WARMUP_S = 2.0
 
 
@@ -79,7 +79,7 @@ def _number(prefix: str, name: str, value, *, lo=None, hi=None, lo_open=False, h
 
 @dataclass(frozen=True)
 class TremorConfig:
-    """The tremor torque at the wrist (N·m). Defaults: a moderate essential tremor (PARAMETERS.md)."""
+    """The tremor torque at the wrist (N·m). Defaults: a moderate essential tremor (docs/parameters.md)."""
 
     kind: str = "model"  # model | noise | replay
     # model

@@ -57,7 +57,7 @@ def test_derivatives_match_finite_differences():
 
 
 def test_projection_keeps_force_and_nearest_stiffness():
-    # 20 N with 0.7 N/mm needs Pb < Patm (PARAMETERS.md): keep 20 N, Pb = Patm, stiffness as close as possible
+    # 20 N with 0.7 N/mm needs Pb < Patm (docs/parameters.md): keep 20 N, Pb = Patm, stiffness as close as possible
     d = desired_pressures(P, 20.0, 700.0, 0.0, force_rate_n_s=5.0, stiffness_rate_n_m_s=3.0)
     assert d.clipped.all() and not d.force_clipped.any()
     pa, pb = d.pressure_pa
