@@ -1,4 +1,4 @@
-"""Throughput of the batched closed loop (sims/batch.py) against single runs and the physics-only limit.
+"""Throughput of the batched closed loop (sims/engine/batch.py) against single runs and the physics-only limit.
 
     python benchmarks/batch_throughput.py [--duration S] [--sizes 16 64 256] [--timestep H] [--nthread N]
                                           [--workers P]
@@ -14,7 +14,7 @@ batches of each size (tremor-severe, seeds 0…B−1) of
   one process, all threads);
 and the ratios closed / physics. `--timestep` sets the scenario's `physics.timestep_s` (the model default is
 implicitfast at 5e-4 s with the plugin's own chamber integration; docs/pneumatic.md's accuracy table lists
-the error at others). The measurement is `orthosim.sims.perf.batch_throughput` (also in `orthosim bench`).
+the error at others). The measurement is `orthosim.sims.workflows.perf.batch_throughput` (also in `orthosim bench`).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from orthosim.sims.perf import BATCH_SIZES, batch_setup, batch_throughput, integrator_name
+from orthosim.sims.workflows.perf import BATCH_SIZES, batch_setup, batch_throughput, integrator_name
 
 
 def main() -> None:

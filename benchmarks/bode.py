@@ -4,7 +4,7 @@
 
 Prints a markdown table (frequency, amplitude ratio, dB, phase lag, RMS error on the measured periods)
 and the −3 dB bandwidth to stdout. `--out DIR` also writes the run's files there and the Bode plot as
-DIR/bode.rrd (`orthosim view DIR/bode.rrd`; sims/pictures.py); `--png PATH` draws it as a PNG
+DIR/bode.rrd (`orthosim view DIR/bode.rrd`; sims/output/pictures.py); `--png PATH` draws it as a PNG
 (`pip install ".[plot]"`: matplotlib). Same as `orthosim run force-sweep` and reading `bode` from
 metrics.json; `--set` takes the same overrides (e.g. `controller.type=smc`,
 `reference.force.amplitude_n=4`, `controller.alpha_in=1.4`).
@@ -16,8 +16,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from orthosim.sims.api import run_scenario
-from orthosim.sims.scenario import ScenarioError
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.input.scenario import ScenarioError
 
 
 def table(metrics: dict) -> str:
@@ -41,7 +41,7 @@ def main() -> int:
     ap.add_argument("--png", metavar="PATH", help="also draw the Bode plot as a PNG (matplotlib)")
     args = ap.parse_args()
     if args.png:
-        from orthosim.sims.pictures_png import PlotExtraMissing, require_matplotlib
+        from orthosim.sims.output.pictures_png import PlotExtraMissing, require_matplotlib
 
         try:
             require_matplotlib()
@@ -60,11 +60,11 @@ def main() -> int:
           f"(`python benchmarks/bode.py{' --set ' + ' '.join(args.overrides) if args.overrides else ''}`):\n")
     print(table(m))
     if args.out:
-        from orthosim.sims.pictures import write_bode
+        from orthosim.sims.output.pictures import write_bode
 
         print(f"\nwrote {write_bode(Path(args.out) / 'bode.rrd', m)}")
     if args.png:
-        from orthosim.sims.pictures_png import bode_png
+        from orthosim.sims.output.pictures_png import bode_png
 
         print(f"wrote {bode_png(args.png, m)}")
     return 0 if m["stable"] else 1

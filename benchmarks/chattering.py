@@ -141,17 +141,17 @@ def hf_power(traces, columns, rate_hz: float, t0_s: float) -> float:
 @functools.lru_cache(maxsize=1)
 def _bench_params():
     from orthosim.actuator import PneumaticParams
-    from orthosim.sims.loop import build_model
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.engine.loop import build_model
+    from orthosim.sims.input.scenario import load_scenario
 
     return PneumaticParams.from_model(build_model(load_scenario("paper-fig4", ["world=ideal"])), 0)
 
 
 def evaluate(task: tuple) -> dict[str, float]:
     """One run: (kind, gains, condition name, frequency Hz, duration s) → error and powers."""
-    from orthosim.sims.api import run_scenario
-    from orthosim.sims.loop import make_controller_and_sensors
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.engine.api import run_scenario
+    from orthosim.sims.engine.loop import make_controller_and_sensors
+    from orthosim.sims.input.scenario import load_scenario
 
     kind, gains, cond_name, frequency_hz, duration_s = task
     cond = CONDITIONS[cond_name]
@@ -185,7 +185,7 @@ def least_power(rows, signal: str, error_pct: float) -> float:
 
 def front(rows, signal: str):
     """The Pareto front (error, power; both minimised) of the finite runs, sorted by error."""
-    from orthosim.sims.tune import pareto_mask
+    from orthosim.sims.workflows.tune import pareto_mask
 
     pts = np.array([(r["error_pct"], r[signal]) for r in rows if math.isfinite(r["error_pct"])])
     if len(pts) == 0:
@@ -226,7 +226,7 @@ def table(results, conditions, frequencies) -> str:
 
 
 def write_csv(path: str, results, gains) -> None:
-    from orthosim.sims.traces import atomic_write_text
+    from orthosim.sims.output.traces import atomic_write_text
     import io
 
     buf = io.StringIO()
@@ -315,7 +315,7 @@ def main() -> int:
     if args.samples < 1:
         print("chattering: error: --samples must be >= 1", file=sys.stderr)
         return 2
-    from orthosim.sims.parallel import run_ordered
+    from orthosim.sims.workflows.parallel import run_ordered
 
     gains = {kind: gain_samples(kind, args.samples, args.seed) for kind in KINDS}
     keys, tasks = [], []

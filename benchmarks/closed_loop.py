@@ -13,7 +13,7 @@ Prints, from one invocation:
    the rest of the loop);
 4. a cProfile top list of a shorter run.
 
-1 and 2 are `orthosim.sims.perf.closed_loop` (also in `orthosim bench`).
+1 and 2 are `orthosim.sims.workflows.perf.closed_loop` (also in `orthosim bench`).
 """
 
 from __future__ import annotations
@@ -26,9 +26,9 @@ import time
 
 import numpy as np
 
-from orthosim.sims import loop
-from orthosim.sims.api import run_scenario
-from orthosim.sims.perf import closed_loop
+from orthosim.sims.engine import loop
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.workflows.perf import closed_loop
 
 
 class Timed:

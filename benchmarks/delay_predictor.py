@@ -28,7 +28,7 @@ TREMOR_CASES = (("no delay", IDEAL),
 
 
 def _error_pct(overrides):
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     return run_scenario("paper-fig4", overrides=IDEAL + list(overrides), rrd=False).metrics["force_rms_error_pct"]
 
@@ -52,7 +52,7 @@ def band_rms(signal: np.ndarray, dt_s: float, lo_hz: float, hi_hz: float) -> flo
 
 
 def tremor_table() -> str:
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     head = " | ".join(f"error {lo:.0f}–{hi:.0f} Hz N" for lo, hi in BANDS_HZ)
     lines = [f"| tremor-severe | error RMS N | {head} | valve saturated | force tracking % |",

@@ -17,8 +17,8 @@ import time
 
 
 def main(argv=None) -> int:
-    from orthosim.sims.montecarlo import METRICS, _run_chunk, _run_one, draw_scenario
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.workflows.montecarlo import METRICS, _run_chunk, _run_one, draw_scenario
+    from orthosim.sims.input.scenario import load_scenario
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="tremor-severe")

@@ -7,12 +7,12 @@ each valve and its chamber (docs/pneumatic.md, "Pneumatic lines"): the suggested
 at the suggested segment count. All are timed in one run, interleaved, best of several repeats (the
 minimum is the estimate least disturbed by other load on a shared machine), on the bench's own
 integrator and timestep, with both valves held open (the chambers settle at supply and atmosphere). The
-measurement is `orthosim.sims.perf.plugin_overhead` (its first row is also in `orthosim bench`).
+measurement is `orthosim.sims.workflows.perf.plugin_overhead` (its first row is also in `orthosim bench`).
 
     python benchmarks/plugin_overhead.py
 """
 
-from orthosim.sims.perf import PLUGIN_REPEATS, PLUGIN_STEPS, plugin_overhead
+from orthosim.sims.workflows.perf import PLUGIN_REPEATS, PLUGIN_STEPS, plugin_overhead
 
 #: name: (line_length m, line_diameter m, segments), docs/pneumatic.md "Pneumatic lines"
 LINES = {"forearm line 0.3 m x 4 mm": (0.3, 4e-3, 24),

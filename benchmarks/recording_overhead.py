@@ -7,23 +7,23 @@ minimum of each is the figure least disturbed by other load on this shared 2-cor
     ratio = min wall(rrd=True) / min wall(rrd=False) − 1        (target < 10 %)
 
 The rrd=True wall time holds everything the recording costs the caller: pose sampling in the loop,
-starting the writer process (`sims/recording_writer.py`), handing the traces and poses over, and waiting
+starting the writer process (`sims/output/recording_writer.py`), handing the traces and poses over, and waiting
 for the writer at the end. The breakdown lines come from the fastest rrd=True run: what the parent paid,
 and the writer process's timeline (it imports rerun and warms up while the parent simulates, then logs
 and saves once the data arrive, while the parent writes traces.csv).
 
     python benchmarks/recording_overhead.py [--duration 10] [--repeats 5]
 
-The measurement is `orthosim.sims.perf.recording_overhead` (also in `orthosim bench`).
+The measurement is `orthosim.sims.workflows.perf.recording_overhead` (also in `orthosim bench`).
 """
 
 from __future__ import annotations
 
 import argparse
 
-from orthosim.sims.perf import RECORDING_REPEATS
-from orthosim.sims.perf import RECORDING_SCENARIO as SCENARIO
-from orthosim.sims.perf import recording_overhead
+from orthosim.sims.workflows.perf import RECORDING_REPEATS
+from orthosim.sims.workflows.perf import RECORDING_SCENARIO as SCENARIO
+from orthosim.sims.workflows.perf import recording_overhead
 
 
 def _ms(seconds: float | None) -> str:

@@ -31,8 +31,8 @@ import math
 import numpy as np
 
 import orthosim.control.wrist_identification as wi
-from orthosim.sims.api import run_scenario
-from orthosim.sims.scenario import load_scenario
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.input.scenario import load_scenario
 
 PROBES_HZ = np.arange(3.0, 14.0, 1.5)
 TREMOR_HZ = (6.0, 12.0)

@@ -5,7 +5,7 @@ The load servo (models/bench.xml) imposes a small sinusoidal piston motion (`loa
 paper-fig4 in the ideal world (the bench plant as built) with both references held at their means (Fd = 0 N,
 Kd = 1.10 N/mm by default). From the
 fundamentals of the true force (`force_n`, eq. 5 on the true pressures) and the true piston position over
-whole periods after the transient, K(f) = −F̂/X̂ (`sims.metrics.dynamic_stiffness`). Compared with
+whole periods after the transient, K(f) = −F̂/X̂ (`sims.output.metrics.dynamic_stiffness`). Compared with
 
 * Kd, the requested stiffness: eq. 10, the isothermal spring of the desired pressures (what
   `stiffness_n_m` in traces.csv evaluates on the true pressures);
@@ -33,11 +33,11 @@ import time
 import numpy as np
 
 from orthosim.actuator import PneumaticParams, stiffness
-from orthosim.sims.api import run_scenario
-from orthosim.sims.loop import build_model
-from orthosim.sims.metrics import dynamic_stiffness, whole_periods
-from orthosim.sims.reference import N_PER_MM
-from orthosim.sims.scenario import ScenarioError
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.engine.loop import build_model
+from orthosim.sims.output.metrics import dynamic_stiffness, whole_periods
+from orthosim.sims.input.reference import N_PER_MM
+from orthosim.sims.input.scenario import ScenarioError
 
 FREQUENCIES_HZ = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 50.0, 70.0, 100.0)
 #: Beyond the 0.5–100 Hz sweep: where the held cylinder turns into the closed-chamber spring.

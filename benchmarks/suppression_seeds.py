@@ -6,8 +6,8 @@
 
 Each case is a built-in tremor scenario, or tremor-severe / tremor-voluntary with overrides (the
 `EXTRA` cases: 3–12 Hz, 0.03–0.5 N·m, harmonics up to 40 %, holding, point-to-point and 0.5 Hz movements).
-Per case and strategy the seeds run as one batch (`orthosim.sims.batch.run_batch`), each against its
-own orthosis-off baseline. Columns (definitions: sims/tremor_metrics.py): reduction at the fundamental
+Per case and strategy the seeds run as one batch (`orthosim.sims.engine.batch.run_batch`), each against its
+own orthosis-off baseline. Columns (definitions: sims/output/tremor_metrics.py): reduction at the fundamental
 and the 2nd harmonic (dB, median / worst), the estimator's lock-on (s, median / worst), the opposing
 resistance (N RMS), the voluntary-error change (%, worst magnitude), air (SLPM) and the in-loop force
 tracking error (% of the demand's RMS), medians unless named. `--set` applies to every case (e.g. the
@@ -48,7 +48,7 @@ START, END = "<!-- suppression-seeds:start -->", "<!-- suppression-seeds:end -->
 
 
 def _case_scenarios(base: str, overrides: list[str], strategy: str, seeds, duration: float | None):
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.input.scenario import load_scenario
 
     damper = [] if strategy.startswith("torque") else DAMPER
     s = load_scenario(base, damper + overrides + [f'orthosis.strategy="{strategy}"'])
@@ -65,7 +65,7 @@ def _fmt(values, worst=min, digits=1):
 
 
 def run(cases, strategies, seeds, overrides, duration):
-    from orthosim.sims.batch import run_batch
+    from orthosim.sims.engine.batch import run_batch
 
     rows = []
     for label, base, extra in cases:

@@ -3,7 +3,7 @@
     python benchmarks/tremor_estimators.py [--duration 12] [--batch 8]
 
 Signal (what the loop feeds the estimators): wrist angle = voluntary sine 0.5 Hz ±20° + tremor angle +
-sensor-like noise. The tremor angle is the docs/parameters.md tremor torque (`orthosim.sims.wearer`, 0.1 N·m,
+sensor-like noise. The tremor angle is the docs/parameters.md tremor torque (`orthosim.sims.input.wearer`, 0.1 N·m,
 2nd harmonic 20 %) through the forearm model's linear wrist, I·θ̈ + c·θ̇ + k·θ = τ (I = 2.999e-3 kg m²,
 c = 0.06 N·m·s/rad, k = 3 N·m/rad; zero-order-hold discretisation at 2 kHz). Cases: f0 = 4, 6, 9 Hz with
 no drift and no modulation, and f0 = 6 Hz with the default drift (σ 0.5 Hz, 2 s, ±1.5 Hz) and
@@ -32,7 +32,7 @@ import numpy as np
 import scipy.signal
 
 from orthosim.control.tremor_estimation import KINDS, make_estimator
-from orthosim.sims.wearer import TremorConfig, VoluntaryConfig, member_rng, tremor_torque, voluntary_trajectory
+from orthosim.sims.input.wearer import TremorConfig, VoluntaryConfig, member_rng, tremor_torque, voluntary_trajectory
 
 DT = 5e-4
 I, C, K = 2.999e-3, 0.06, 3.0

@@ -11,7 +11,7 @@ reduction at the fundamental, the 2nd harmonic and over 3–12 Hz (dB, after the
 resistance to voluntary motion (force below 2 Hz, N RMS), voluntary tracking error with / without the
 orthosis (deg RMS below 2 Hz), mean air (SLPM), fraction of ticks with the request clipped, the
 estimator's closed-loop lock-on time (s; "–": did not stay locked to the end) and lag (ms). Definitions:
-sims/tremor_metrics.py.
+sims/output/tremor_metrics.py.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ START, END = "<!-- tremor-table:start -->", "<!-- tremor-table:end -->"
 
 def _baseline(job):
     name, duration, folder = job
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     run_scenario(name, duration_s=duration, overrides=["orthosis.mode=off"], out_dir=folder, rrd=False)
     return name, folder
@@ -41,7 +41,7 @@ def _baseline(job):
 
 def _row(job):
     name, strategy, estimator, duration, baseline = job
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     t0 = time.perf_counter()
     from suppression_seeds import DAMPER  # the damper strategies' settings (the built-ins carry the torque one's)

@@ -15,7 +15,7 @@ air, the in-loop force tracking). With `--parts SCENARIO`, the scenario instead 
 of the realistic world alone (the same draw: each part's slots are drawn whatever the other keys; the delay
 also without the predictor), and realistic (with and without). `--realistic-set` adds overrides to every
 realistic run (e.g. the plant-side keys of docs/pneumatic.md). Metric definitions:
-sims/metrics.py, sims/tremor_metrics.py.
+sims/output/metrics.py, sims/output/tremor_metrics.py.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ MARKERS = {"table": ("<!-- world-table:start -->", "<!-- world-table:end -->"),
 
 def parts() -> list[tuple[str, list[str]]]:
     """(label, overrides) of each part of the realistic world alone, between ideal and realistic."""
-    from orthosim.sims import uncertainty as unc
+    from orthosim.sims.input import uncertainty as unc
 
     def keys(*names):
         return [f"uncertainty.{k}={unc.REALISTIC_RANGES[k]}" for k in names]
@@ -71,7 +71,7 @@ def parts() -> list[tuple[str, list[str]]]:
 
 def _run(job):
     key, name, overrides = job
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     return key, run_scenario(name, overrides=overrides, rrd=False).metrics
 
@@ -125,7 +125,7 @@ def main(argv=None) -> int:
         f"processes (`{command}`).")
     print(text)
     if args.write:
-        from orthosim.sims.traces import atomic_write_text
+        from orthosim.sims.output.traces import atomic_write_text
 
         start, end = MARKERS["parts" if args.parts else "table"]
         doc = DOC.read_text()

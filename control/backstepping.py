@@ -365,7 +365,7 @@ class BacksteppingController(SlidingPressureController):
     `step` returns fresh output arrays every tick, the integrator and the observer's ẑ are updated in place.
     `predict_ticks` (option) = D > 0: the commands are computed for the state D ticks ahead, assuming the
     loop applies each one D ticks after its sample and holds the valves centred before the first
-    (`sims.loop.CommandDelay`).
+    (`sims.engine.loop.CommandDelay`).
     """
 
     def __init__(self, params: PneumaticParams, dt_s: float, options: BacksteppingOptions | None = None,

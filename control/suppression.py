@@ -285,7 +285,7 @@ class Suppressor:
     degrees at the piston).
 
     `profile` and `cancel` are one set for every member, or a sequence of B (one per member, for a
-    batch that compares profiles: `sims/batch.py`); per-member values become (B,) arrays and member b
+    batch that compares profiles: `sims/engine/batch.py`); per-member values become (B,) arrays and member b
     then computes exactly what a single run with its own profile and gains computes.
 
     A tick is one compiled kernel (`_suppress_step`) over the batch, on state arrays updated in place;

@@ -304,7 +304,7 @@ def _front_sample(u, acc, inv_dec, started, x, rest, c, d, a_t, bv, scratch, y):
     """The tick that completes a window: its mean (acc + u)/dec through the cascade, state x (B, n) in
     place (set to the rest state of the mean first unless `started`), y = c·x + d·mean; acc cleared.
     Explicit sums in one fixed order, so that member b computes the same bits in a batch of any size as
-    alone (sims/batch.py); they are numpy's (its row sum and `_row_dot`'s), so the results are those of
+    alone (sims/engine/batch.py); they are numpy's (its row sum and `_row_dot`'s), so the results are those of
     the array expressions y = (x·c).sum(axis=1) + d·mean, x ← `_row_dot`(x, Aᵀ) + mean·Bv bit for bit."""
     n = x.shape[1]
     for b in range(u.shape[0]):

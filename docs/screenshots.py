@@ -4,7 +4,7 @@
     python docs/screenshots.py --docs        # every picture of docs/recording.md, into docs/images/
 
 Serves RECORDING (a .rrd file or a run folder) as `orthosim view --serve-web` does (same
-`sims/view.py` command line, on free ports), opens the viewer in headless Chromium driven by Playwright
+`sims/output/view.py` command line, on free ports), opens the viewer in headless Chromium driven by Playwright
 (`pip install playwright`; the browser is the system's: `--chromium PATH`, default `chromium` on PATH,
 e.g. Debian's `apt-get install chromium`; Playwright's own browser download is not needed), with
 ``&renderer=webgl`` (software WebGL: SwiftShader), waits until the recording has streamed in and the
@@ -46,7 +46,7 @@ def screenshot(recording: str, out: Path, *, wait_s: float = 20.0, size=(1600, 1
                chromium: str | None = None, settle_s: float = 5.0, timeout_s: float = 180.0) -> Path:
     from playwright.sync_api import sync_playwright
 
-    from orthosim.sims.view import resolve_recordings, viewer_command, web_url
+    from orthosim.sims.output.view import resolve_recordings, viewer_command, web_url
 
     exe = chromium or shutil.which("chromium") or shutil.which("chromium-browser")
     if not exe:

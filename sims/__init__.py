@@ -5,9 +5,9 @@ Public API (imported lazily so that `orthosim --version` stays fast):
 """
 
 _EXPORTS = {
-    "run_scenario": "orthosim.sims.api", "RunResult": "orthosim.sims.api",
-    "load_scenario": "orthosim.sims.scenario", "Scenario": "orthosim.sims.scenario",
-    "ScenarioError": "orthosim.sims.scenario", "builtin_names": "orthosim.sims.scenario",
+    "run_scenario": "orthosim.sims.engine.api", "RunResult": "orthosim.sims.engine.api",
+    "load_scenario": "orthosim.sims.input.scenario", "Scenario": "orthosim.sims.input.scenario",
+    "ScenarioError": "orthosim.sims.input.scenario", "builtin_names": "orthosim.sims.input.scenario",
 }
 
 __all__ = sorted(_EXPORTS)

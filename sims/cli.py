@@ -105,8 +105,8 @@ def _add_run_and_list(subparsers) -> None:
 
 
 def _add_view(subparsers) -> None:
-    """`view` (sims/view.py)."""
-    from orthosim.sims.view import DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT
+    """`view` (sims/output/view.py)."""
+    from orthosim.sims.output.view import DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT
 
     p = subparsers.add_parser(
         "view", help="open a run's Rerun recording in the viewer (or serve the web viewer)",
@@ -128,10 +128,10 @@ def _add_view(subparsers) -> None:
 
 
 def _add_check(subparsers) -> None:
-    """`check` (sims/check.py)."""
+    """`check` (sims/workflows/check.py)."""
     from pathlib import Path
 
-    from orthosim.sims.check import DEFAULT_SUITE, builtin_suites
+    from orthosim.sims.workflows.check import DEFAULT_SUITE, builtin_suites
 
     p = subparsers.add_parser(
         "check", help="run a suite of scenarios headless against thresholds (CI); exit 1 if one fails",
@@ -152,7 +152,7 @@ def _add_check(subparsers) -> None:
 
 
 def _add_tune(subparsers) -> None:
-    """`tune` (sims/tune.py)."""
+    """`tune` (sims/workflows/tune.py)."""
     from pathlib import Path
 
     p = subparsers.add_parser(
@@ -179,7 +179,7 @@ def _add_tune(subparsers) -> None:
 
 
 def _add_montecarlo(subparsers) -> None:
-    """`montecarlo` (sims/montecarlo.py)."""
+    """`montecarlo` (sims/workflows/montecarlo.py)."""
     from pathlib import Path
 
     p = subparsers.add_parser(
@@ -203,7 +203,7 @@ def _add_montecarlo(subparsers) -> None:
 
 
 def _add_bench(subparsers) -> None:
-    """`bench` (sims/perf.py)."""
+    """`bench` (sims/workflows/perf.py)."""
     from pathlib import Path
 
     p = subparsers.add_parser(
@@ -236,8 +236,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    """Write the overlay recording of the runs and print their metrics table (sims/compare.py)."""
-    from orthosim.sims import compare
+    """Write the overlay recording of the runs and print their metrics table (sims/output/compare.py)."""
+    from orthosim.sims.output import compare
 
     try:
         runs, path = compare.compare(args.runs, args.out or compare.DEFAULT_OUT)
@@ -291,23 +291,23 @@ def _main(argv: list[str] | None) -> int:
     if args.command in commands.COMMANDS:
         return commands.dispatch(args)
     if args.command == "view":
-        from orthosim.sims.view import cmd_view
+        from orthosim.sims.output.view import cmd_view
 
         return cmd_view(args)
     if args.command == "check":
-        from orthosim.sims.check import cmd_check
+        from orthosim.sims.workflows.check import cmd_check
 
         return cmd_check(args)
     if args.command == "tune":
-        from orthosim.sims.tune import cmd_tune
+        from orthosim.sims.workflows.tune import cmd_tune
 
         return cmd_tune(args)
     if args.command == "montecarlo":
-        from orthosim.sims.montecarlo import cmd_montecarlo
+        from orthosim.sims.workflows.montecarlo import cmd_montecarlo
 
         return cmd_montecarlo(args)
     if args.command == "bench":
-        from orthosim.sims.perf import cmd_bench
+        from orthosim.sims.workflows.perf import cmd_bench
 
         return cmd_bench(args)
     parser.error(f"unknown command {args.command!r}")

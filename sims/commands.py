@@ -35,7 +35,7 @@ def _error(command: str, message: str) -> None:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from orthosim.sims.scenario import DEFAULT_SCENARIO, builtin_names, describe
+    from orthosim.sims.input.scenario import DEFAULT_SCENARIO, builtin_names, describe
 
     names = builtin_names()
     width = max((len(n) for n in names), default=0)
@@ -46,9 +46,9 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from orthosim.sims.api import run_scenario
-    from orthosim.sims.loop import RunError
-    from orthosim.sims.scenario import ScenarioError, load_scenario
+    from orthosim.sims.engine.api import run_scenario
+    from orthosim.sims.engine.loop import RunError
+    from orthosim.sims.input.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario, args.overrides)

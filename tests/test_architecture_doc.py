@@ -62,14 +62,20 @@ def test_module_list_names_only_files_that_exist():
 
 
 def _orthosim_modules() -> dict[str, object]:
-    """Every importable module of orthosim's packages, by short name (`loop`, `control`, …)."""
+    """Every importable module of orthosim's packages and their subpackages, by short name (`loop`,
+    `control`, `engine`, …)."""
     modules: dict[str, object] = {}
     for package in ("actuator", "control", "sims"):
-        pkg = importlib.import_module(f"orthosim.{package}")
-        modules[package] = pkg
-        for path in sorted((ROOT / package).glob("*.py")):  # (not the compiled plugin library)
-            if path.stem != "__init__":
-                modules[path.stem] = importlib.import_module(f"orthosim.{package}.{path.stem}")
+        modules[package] = importlib.import_module(f"orthosim.{package}")
+        # (not the compiled plugin library, nor scripts in data folders: only folders with an __init__.py)
+        for path in sorted((ROOT / package).rglob("*.py")):
+            rel = path.relative_to(ROOT).with_suffix("")
+            if not all((ROOT / parent / "__init__.py").is_file() for parent in rel.parents if parent.parts):
+                continue
+            name = ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+            short = name.rsplit(".", 1)[-1]
+            assert short not in modules or name == package, f"two modules named {short}"
+            modules[short] = importlib.import_module(f"orthosim.{name}")
     return modules
 
 

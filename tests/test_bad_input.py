@@ -1,13 +1,13 @@
 """Bad input everywhere a user can give it, property-based (hypothesis, bounded examples).
 
 - scenario files: malformed TOML, wrong value types, out-of-range values and unknown keys for the real
-  keys of `sims/scenario.py` -> `load_scenario` raises `ScenarioError` naming the key, never another
+  keys of `sims/input/scenario.py` -> `load_scenario` raises `ScenarioError` naming the key, never another
   exception; `--set` strings likewise;
 - the command line: a few representative bad files and `--set`s -> `orthosim run` exits 2 with the key
   on stderr and no traceback;
 - MJCF plugin configs of `orthosim.pneumatic`: random strings and numbers for a few keys -> the model
   compiles (and steps) or `ValueError`; the process never dies;
-- CSV replay files of the wearer (`sims/wearer.py`): missing columns, NaN, non-monotonic time ->
+- CSV replay files of the wearer (`sims/input/wearer.py`): missing columns, NaN, non-monotonic time ->
   `ValueError` naming the problem; through `orthosim run` -> exit 2.
 
 Examples per property are bounded (`max_examples` below) so the file runs in well under a minute.
@@ -32,7 +32,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from orthosim.sims.scenario import ScenarioError, builtin_names, load_scenario, parse_override, resolve
+from orthosim.sims.input.scenario import ScenarioError, builtin_names, load_scenario, parse_override, resolve
 
 BOUNDED = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow],
                    derandomize=bool(os.environ.get("CI")))
@@ -94,7 +94,7 @@ def load_or_scenario_error(name, overrides=()):
 
 
 # ----------------------------------------------------------------------------------------------------
-# The schema of the bench scenario keys (sims/scenario.py), from paper-fig4's values
+# The schema of the bench scenario keys (sims/input/scenario.py), from paper-fig4's values
 
 NUMBER_KEYS = [  # dotted key, (lo, hi, lo_open, hi_open) of the allowed range, in paper-fig4's context
     ("duration_s", (0, 3600, True, False)),
@@ -380,9 +380,9 @@ def test_any_plugin_config_value_compiles_or_raises_value_error(key, value):
 
 
 # ----------------------------------------------------------------------------------------------------
-# CSV replay files (sims/wearer.py)
+# CSV replay files (sims/input/wearer.py)
 
-from orthosim.sims.wearer import read_csv_columns  # noqa: E402
+from orthosim.sims.input.wearer import read_csv_columns  # noqa: E402
 
 
 def csv_file(text: str, name: str = "replay.csv") -> Path:
@@ -463,13 +463,13 @@ def test_orthosim_run_with_a_bad_replay_csv_exits_2(tmp_path, table, column, csv
 
 
 # ----------------------------------------------------------------------------------------------------
-# `orthosim check` suite files (sims/check.py): a Suite or a SuiteError naming the field
+# `orthosim check` suite files (sims/workflows/check.py): a Suite or a SuiteError naming the field
 
 
 @BOUNDED
 @given(data=st.data())
 def test_mutated_builtin_suite_is_a_suite_or_a_suite_error(data):
-    from orthosim.sims.check import SUITE_DIR, SuiteError, load_suite
+    from orthosim.sims.workflows.check import SUITE_DIR, SuiteError, load_suite
 
     text = data.draw(mutated((SUITE_DIR / "quick.toml").read_text()))
     try:
@@ -488,7 +488,7 @@ def test_mutated_builtin_suite_is_a_suite_or_a_suite_error(data):
                              st.one_of(st.text(max_size=8), st.integers(-2, 5), st.booleans(),
                                        st.lists(st.text(max_size=8), max_size=2)), max_size=2))
 def test_random_case_is_a_suite_or_a_suite_error_naming_the_case(thresholds, extra):
-    from orthosim.sims.check import SuiteError, load_suite
+    from orthosim.sims.workflows.check import SuiteError, load_suite
 
     case = {"scenario": "paper-fig4", **extra, "thresholds": thresholds}
     text = "[[case]]\n" + "\n".join(f"{toml_literal(k)} = {toml_literal(v)}" for k, v in case.items())

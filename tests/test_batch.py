@@ -1,4 +1,4 @@
-"""The batched closed loop (sims/batch.py) reproduces single runs: same traces to 1e-12 (in fact bit for
+"""The batched closed loop (sims/engine/batch.py) reproduces single runs: same traces to 1e-12 (in fact bit for
 bit), member by member, with per-member seeds, profiles, gains and scenario variants."""
 
 from __future__ import annotations
@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from orthosim.control.sensors import SensorConfig, SensorSuite
-from orthosim.sims.api import run_scenario, simulation_traces
-from orthosim.sims.batch import MemberSeededSensors, simulate_batch, run_batch, check_batchable
-from orthosim.sims.loop import simulate
-from orthosim.sims.scenario import ScenarioError, load_scenario
+from orthosim.sims.engine.api import run_scenario, simulation_traces
+from orthosim.sims.engine.batch import MemberSeededSensors, simulate_batch, run_batch, check_batchable
+from orthosim.sims.engine.loop import simulate
+from orthosim.sims.input.scenario import ScenarioError, load_scenario
 
 SHORT = ["duration_s=0.8", "metrics.lock_on_s=0.2", "metrics.transient_s=0.2"]
 
@@ -147,7 +147,7 @@ def test_members_with_their_own_faults_and_draws_equal_single_runs(monkeypatch):
     with its own faults (plant, sensor and valve kinds: per-simulation fault inputs, not the shared
     model), and member i is the single run of its scenario. Members 0 and 3 are one draw on one model,
     one with a supply drop and one without."""
-    from orthosim.sims import batch
+    from orthosim.sims.engine import batch
 
     sizes, real = [], batch.BatchForearmPlant
 

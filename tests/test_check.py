@@ -16,10 +16,11 @@ from pathlib import Path
 
 import pytest
 
-from orthosim.sims import check, cli
-from orthosim.sims.check import SuiteError, load_suite
-from orthosim.sims.scenario import ScenarioError
-from orthosim.sims.thresholds import Threshold, parse
+from orthosim.sims.workflows import check
+from orthosim.sims import cli
+from orthosim.sims.workflows.check import SuiteError, load_suite
+from orthosim.sims.input.scenario import ScenarioError
+from orthosim.sims.input.thresholds import Threshold, parse
 
 SHORT = 0.7  # s: paper-fig4 with metrics.transient_s = 0.5 s
 
@@ -82,7 +83,7 @@ def test_threshold_messages():
 def test_builtin_suites_are_valid_and_checked_before_running(name):
     suite = load_suite(name)
     assert suite.name == name and suite.cases
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.input.scenario import load_scenario
 
     for case in suite.cases:
         assert case.thresholds
@@ -98,7 +99,7 @@ def test_builtin_suites_are_valid_and_checked_before_running(name):
 def test_quick_suite_is_short():
     simulated = 0.0
     for case in load_suite("quick").cases:
-        from orthosim.sims.scenario import load_scenario
+        from orthosim.sims.input.scenario import load_scenario
 
         s = load_scenario(case.scenario, case.overrides)
         simulated += s.settle_s + (case.duration_s or s.duration_s)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from orthosim.sims.traces import TRACE_COLUMNS
+from orthosim.sims.output.traces import TRACE_COLUMNS
 
 
 def orthosim(*args, cwd=None, timeout=120):

@@ -1,4 +1,4 @@
-"""`orthosim compare` (`orthosim.sims.compare`): runs overlaid in one recording, the metrics table, and
+"""`orthosim compare` (`orthosim.sims.output.compare`): runs overlaid in one recording, the metrics table, and
 runs that cannot be compared."""
 
 from __future__ import annotations
@@ -8,14 +8,14 @@ import pytest
 
 pytest.importorskip("rerun")
 
-from orthosim.sims import compare as C  # noqa: E402
+from orthosim.sims.output import compare as C  # noqa: E402
 from orthosim.sims.cli import main  # noqa: E402
 from test_recording import Readback  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     root = tmp_path_factory.mktemp("compare")
     out = {}

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from orthosim.control.types import ControlOutput, Measurement
-from orthosim.sims.api import run_scenario
-from orthosim.sims.faults import FaultSchedule, parse_faults
-from orthosim.sims.loop import MujocoPlant, build_model
-from orthosim.sims.scenario import ScenarioError, builtin_names, load_scenario
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.input.faults import FaultSchedule, parse_faults
+from orthosim.sims.engine.loop import MujocoPlant, build_model
+from orthosim.sims.input.scenario import ScenarioError, builtin_names, load_scenario
 
 
 def fig4(fault: str, duration=1.4):
@@ -135,8 +135,8 @@ def test_each_fault_runs_finite_is_reported_and_tracking_recovers(kind, nominal)
 def test_plant_faults_are_per_simulation_data_never_written_into_the_model():
     """A vent and a supply drop that last to the end of the run leave the model as compiled: the next run
     on the same model is the run without faults, bit for bit."""
-    from orthosim.sims.api import simulation_traces
-    from orthosim.sims.loop import simulate, simulate_wearer
+    from orthosim.sims.engine.api import simulation_traces
+    from orthosim.sims.engine.loop import simulate, simulate_wearer
 
     short = ["duration_s=0.3", "metrics.lock_on_s=0.1", "metrics.transient_s=0.1"]
     plain = load_scenario("tremor-severe", short)

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from orthosim.control.types import ControlOutput
-from orthosim.sims import api
-from orthosim.sims import metrics as metrics_mod
-from orthosim.sims.api import run_scenario
-from orthosim.sims.loop import Guard, MujocoPlant, RunError, SimulationDiverged, build_model
-from orthosim.sims.scenario import load_scenario
+from orthosim.sims.engine import api
+from orthosim.sims.output import metrics as metrics_mod
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.engine.loop import Guard, MujocoPlant, RunError, SimulationDiverged, build_model
+from orthosim.sims.input.scenario import load_scenario
 
 
 def fig4(duration=0.3, *overrides):

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from orthosim.control.types import ControlOutput, Measurement
-from orthosim.sims.api import run_scenario
-from orthosim.sims.loop import MujocoPlant, build_model, run_loop, steps_per_tick, tick_times
-from orthosim.sims.reference import ReferenceTable
-from orthosim.sims.scenario import ScenarioError, load_scenario
-from orthosim.sims.traces import TRACE_COLUMNS, Traces
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.engine.loop import MujocoPlant, build_model, run_loop, steps_per_tick, tick_times
+from orthosim.sims.input.reference import ReferenceTable
+from orthosim.sims.input.scenario import ScenarioError, load_scenario
+from orthosim.sims.output.traces import TRACE_COLUMNS, Traces
 
 
 class ConstantController:
@@ -192,7 +192,7 @@ def test_metrics_detect_a_bad_controller():
 
 
 def test_metrics_fit_sign_and_bandwidth_on_synthetic_signals():
-    from orthosim.sims.metrics import bandwidth_3db, tracking
+    from orthosim.sims.output.metrics import bandwidth_3db, tracking
 
     t = np.arange(0, 2, 5e-4)
     w = 2 * math.pi * 5

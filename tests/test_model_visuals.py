@@ -10,7 +10,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from orthosim.sims import recording as R
+from orthosim.sims.output import recording as R
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "forearm_orthosis.xml"
 

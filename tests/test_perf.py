@@ -1,4 +1,4 @@
-"""`orthosim bench` (sims/perf.py): every row of the performance table, with positive finite figures.
+"""`orthosim bench` (sims/workflows/perf.py): every row of the performance table, with positive finite figures.
 
 Tiny run sizes; no timing thresholds (the figures depend on the machine)."""
 
@@ -11,7 +11,8 @@ import math
 
 import pytest
 
-from orthosim.sims import cli, perf
+from orthosim.sims import cli
+from orthosim.sims.workflows import perf
 
 TINY = perf.BenchSizes(plugin_steps=200, plugin_repeats=2, closed_loop_s=1.0, recording_s=1.0, batch_s=0.1,
                        batch_sizes=(2, 3), nthread=1)

@@ -1,4 +1,4 @@
-"""The workflow pictures (`orthosim.sims.pictures`, `pictures_png`), read back from the recordings."""
+"""The workflow pictures (`orthosim.sims.output.pictures`, `pictures_png`), read back from the recordings."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 
 pytest.importorskip("rerun")
 
-from orthosim.sims import pictures as P  # noqa: E402
-from orthosim.sims import view as V  # noqa: E402
+from orthosim.sims.output import pictures as P  # noqa: E402
+from orthosim.sims.output import view as V  # noqa: E402
 from test_recording import Readback  # noqa: E402
 
 BODE = {"bode": [{"frequency_hz": f, "amplitude_db": db, "phase_lag_deg": lag}
@@ -67,7 +67,7 @@ def test_check_summary_lists_every_threshold_verdict(tmp_path):
 
 def test_png_export(tmp_path):
     pytest.importorskip("matplotlib")
-    from orthosim.sims.pictures_png import bode_png
+    from orthosim.sims.output.pictures_png import bode_png
 
     path = bode_png(tmp_path / "bode.png", BODE)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -12,10 +12,10 @@ import pytest
 
 from orthosim.actuator import PneumaticParams
 from orthosim.actuator.params import DEFAULT_LINE_SEGMENTS
-from orthosim.sims.api import simulation_traces
-from orthosim.sims.batch import simulate_batch
-from orthosim.sims.loop import build_model, simulate
-from orthosim.sims.scenario import MODEL_DIR, ScenarioError, load_scenario
+from orthosim.sims.engine.api import simulation_traces
+from orthosim.sims.engine.batch import simulate_batch
+from orthosim.sims.engine.loop import build_model, simulate
+from orthosim.sims.input.scenario import MODEL_DIR, ScenarioError, load_scenario
 
 LINE = ["plant.line_length=0.3", "plant.line_diameter=0.004", "plant.valve_leak_area=1e-8"]
 BENCH = ["duration_s=0.1", "settle_s=0.05", "metrics.transient_s=0.05"]

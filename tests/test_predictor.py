@@ -13,10 +13,10 @@ from orthosim.actuator import model
 from orthosim.actuator.model import kernel_constants
 from orthosim.control import make_controller
 from orthosim.control.predictor import flow_slope_bound, predicted_pressure
-from orthosim.sims.api import run_scenario, simulation_traces
-from orthosim.sims.batch import simulate_batch
-from orthosim.sims.loop import simulate
-from orthosim.sims.scenario import ScenarioError, load_scenario
+from orthosim.sims.engine.api import run_scenario, simulation_traces
+from orthosim.sims.engine.batch import simulate_batch
+from orthosim.sims.engine.loop import simulate
+from orthosim.sims.input.scenario import ScenarioError, load_scenario
 
 P = PneumaticParams()
 DT = 5e-4

@@ -1,4 +1,4 @@
-"""Rerun recordings (`orthosim.sims.recording`) and `orthosim view` (`orthosim.sims.view`).
+"""Rerun recordings (`orthosim.sims.output.recording`) and `orthosim view` (`orthosim.sims.output.view`).
 
 Everything is read back with `rerun.chunk.RrdReader` (no display needed). Anything that runs the rerun
 CLI gets HOME and the XDG folders pointed at a temporary directory (the CLI writes analytics there).
@@ -22,8 +22,8 @@ rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
 from orthosim.sims import cli  # noqa: E402
-from orthosim.sims import recording as R  # noqa: E402
-from orthosim.sims import view as V  # noqa: E402
+from orthosim.sims.output import recording as R  # noqa: E402
+from orthosim.sims.output import view as V  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "models" / "bench.xml"
@@ -409,8 +409,8 @@ def check_signals_equal_traces(rb: Readback, csv, exact=None) -> int:
 
 def test_signals_equal_traces_csv_columns(tmp_path):
     bench_model()
-    from orthosim.sims.api import run_scenario
-    from orthosim.sims.traces import Traces
+    from orthosim.sims.engine.api import run_scenario
+    from orthosim.sims.output.traces import Traces
 
     result = run_scenario("paper-fig4", duration_s=0.6, out_dir=tmp_path, rrd=False)
     model = mujoco.MjModel.from_xml_path(str(BENCH))
@@ -433,7 +433,7 @@ def test_signals_equal_traces_csv_columns(tmp_path):
 
 def test_wearer_runs_fill_the_tremor_panels(tmp_path):
     """The panels name the columns a wearer run really has (the estimator's outputs among them)."""
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     try:
         result = run_scenario("tremor-severe", duration_s=3.0, baseline="none", rrd=False)
@@ -445,7 +445,7 @@ def test_wearer_runs_fill_the_tremor_panels(tmp_path):
     assert layout["signals/tremor"] == ["tremor_torque_nm", "tremor_torque_estimate_nm"]  # the torque strategy's
     assert layout["signals/joint"] == ["joint_angle_rad", "voluntary_target_rad", "load_command_m"]
     # the forearm has no load servo: its (zero) target is logged but hidden
-    from orthosim.sims.loop import build_model
+    from orthosim.sims.engine.loop import build_model
 
     path = R.write_recording(tmp_path / "recording.rrd", build_model(result.scenario), result.traces, None,
                              scenario_name="tremor-severe", seed=result.scenario.seed)
@@ -523,7 +523,7 @@ def test_crashed_process_leaves_only_a_partial_file(tmp_path, rerun_env):
     `orthosim view` refuses the folder with a clear message."""
     script = textwrap.dedent(f"""
         import os, mujoco, numpy as np
-        from orthosim.sims import recording as R
+        from orthosim.sims.output import recording as R
         model = mujoco.MjModel.from_xml_string({ALL_GEOMS_XML!r})
         def crash(*a, **k):
             os._exit(3)
@@ -645,10 +645,10 @@ def test_view_commands(all_geoms_recording, tmp_path, monkeypatch):
 
 
 # ----------------------------------------------------------------------------------------------------
-# the writer process (sims/recording_writer.py): what `orthosim run` uses
+# the writer process (sims/output/recording_writer.py): what `orthosim run` uses
 
 
-from orthosim.sims import recording_writer as RW  # noqa: E402
+from orthosim.sims.output import recording_writer as RW  # noqa: E402
 
 
 @pytest.fixture
@@ -700,8 +700,8 @@ def test_writer_process_writes_the_same_recording_as_in_process(all_geoms_model,
 
 def test_run_scenario_records_through_the_writer_process(tmp_path, jobs, rerun_env):
     bench_model()
-    from orthosim.sims.api import run_scenario
-    from orthosim.sims.traces import Traces
+    from orthosim.sims.engine.api import run_scenario
+    from orthosim.sims.output.traces import Traces
 
     # the ideal world: no NaN in the first row (with a tick of delay the desired pressures start at NaN,
     # which the content comparison below would read as a difference)
@@ -759,8 +759,8 @@ def test_cli_reports_a_failing_writer_in_one_line_and_leaves_no_recording(tmp_pa
 
 def test_fallback_in_process_when_no_subprocess_can_start(tmp_path, jobs, monkeypatch):
     bench_model()
-    from orthosim.sims.api import run_scenario
-    from orthosim.sims.traces import Traces
+    from orthosim.sims.engine.api import run_scenario
+    from orthosim.sims.output.traces import Traces
 
     def forbidden(*args, **kwargs):
         raise PermissionError("subprocesses are not allowed here (test)")
@@ -789,7 +789,7 @@ def test_fallback_in_process_when_the_child_cannot_run_orthosim(all_geoms_model,
 
 def test_interrupted_run_stops_the_writer_and_leaves_no_recording(tmp_path, jobs):
     bench_model()
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     def interrupt(k, n):
         if k > n // 2:
@@ -836,7 +836,7 @@ def test_killed_run_leaves_no_recording(tmp_path, when):
                  "job._sender.join()\n" if when == "after hand-over" else "")
     script = textwrap.dedent(f"""
         import os, signal, sys, mujoco, numpy as np
-        from orthosim.sims import recording_writer as RW
+        from orthosim.sims.output import recording_writer as RW
         model = mujoco.MjModel.from_xml_string({ALL_GEOMS_XML!r})
         job = RW.start_recording({str(target)!r}, scenario_name="s", seed=0)
         print(job.proc.pid, flush=True)

@@ -1,4 +1,4 @@
-"""The answer in a run's recording (`orthosim.sims.recording_answer`): the baseline overlaid on the run,
+"""The answer in a run's recording (`orthosim.sims.output.recording_answer`): the baseline overlaid on the run,
 the tremor spectrum with its bands, and the summary panel — read back with `rerun.chunk.RrdReader`."""
 
 from __future__ import annotations
@@ -11,16 +11,16 @@ import pytest
 
 pytest.importorskip("rerun")
 
-from orthosim.sims import recording_answer as A  # noqa: E402
-from orthosim.sims import tremor_metrics as TM  # noqa: E402
-from orthosim.sims.traces import Traces  # noqa: E402
+from orthosim.sims.output import recording_answer as A  # noqa: E402
+from orthosim.sims.output import tremor_metrics as TM  # noqa: E402
+from orthosim.sims.output.traces import Traces  # noqa: E402
 from test_recording import Readback, blueprint_view_names  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def tremor_run(tmp_path_factory):
     """A short tremor-severe run with its automatic baseline, through `orthosim run`'s path."""
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     out = tmp_path_factory.mktemp("answer") / "run"
     try:
@@ -106,7 +106,7 @@ def test_summary_renders_any_metric_and_a_failed_check():
 
 
 def test_bench_run_gets_a_summary_but_no_spectrum(tmp_path):
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     result = run_scenario("paper-fig4", duration_s=0.6, out_dir=tmp_path)
     rb = Readback(tmp_path / "recording.rrd")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from orthosim.sims.scenario import (
+from orthosim.sims.input.scenario import (
     ScenarioError,
     apply_overrides,
     builtin_names,
@@ -155,8 +155,8 @@ def test_rk4_needs_the_plugins_rate_mode():
     import mujoco
 
     from orthosim.actuator import model_config
-    from orthosim.sims.loop import build_model
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.engine.loop import build_model
+    from orthosim.sims.input.scenario import load_scenario
 
     with pytest.raises(ScenarioError) as info:
         build_model(load_scenario("paper-fig4", ["physics.integrator=\"RK4\""]))

@@ -118,8 +118,8 @@ def test_a_pressure_offset_biases_the_closed_loop_force_by_offset_times_area():
     import dataclasses
 
     from orthosim.actuator import PneumaticParams
-    from orthosim.sims.api import run_scenario
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.engine.api import run_scenario
+    from orthosim.sims.input.scenario import load_scenario
 
     base = ["sensors.pressure_noise_pa=0", "sensors.position_noise_m=0"]
     runs = {}

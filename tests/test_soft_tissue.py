@@ -1,4 +1,4 @@
-"""Soft tissue under the cuffs ([cuffs], sims/soft_tissue.py): the static stiffness of a compliant cuff
+"""Soft tissue under the cuffs ([cuffs], sims/input/soft_tissue.py): the static stiffness of a compliant cuff
 against its parameters by hand, validation, rigid by default, and a stable tremor loop at the models'
 timestep."""
 
@@ -10,9 +10,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from orthosim.sims.loop import build_model, simulate
-from orthosim.sims.scenario import ScenarioError, load_scenario
-from orthosim.sims.soft_tissue import joint_name
+from orthosim.sims.engine.loop import build_model, simulate
+from orthosim.sims.input.scenario import ScenarioError, load_scenario
+from orthosim.sims.input.soft_tissue import joint_name
 
 SHORT = ["duration_s=0.6", "metrics.lock_on_s=0.2", "metrics.transient_s=0.2", "baseline=none"]
 
@@ -80,7 +80,7 @@ def test_the_tremor_loop_with_compliant_cuffs_is_stable_and_measures_the_bones(o
     wrist = m.joint("wrist")
     assert int(m.jnt_qposadr[m.actuator("wrist_muscle").trnid[0]]) == int(wrist.qposadr[0])
     # the metrics' joint is the bones' wrist, and the piston moves by more than the bones' motion explains
-    from orthosim.sims.loop import ArmGeometry, ForearmPlant
+    from orthosim.sims.engine.loop import ArmGeometry, ForearmPlant
 
     g = ArmGeometry.from_model(m, ForearmPlant(m))
     tissue = rec.piston_position_m[:, 0] - g.xp_from_wrist(rec.joint_position[:, 0])
@@ -88,8 +88,8 @@ def test_the_tremor_loop_with_compliant_cuffs_is_stable_and_measures_the_bones(o
 
 
 def test_a_batch_with_compliant_cuffs_equals_single_runs():
-    from orthosim.sims.api import simulation_traces
-    from orthosim.sims.batch import simulate_batch
+    from orthosim.sims.engine.api import simulation_traces
+    from orthosim.sims.engine.batch import simulate_batch
 
     s = load_scenario("tremor-severe", SHORT + ["cuffs.compliant=true"])
     single = simulation_traces(simulate(s))
@@ -100,7 +100,7 @@ def test_a_batch_with_compliant_cuffs_equals_single_runs():
 
 
 def test_cuff_stiffness_is_drawn_per_run_and_needs_compliant_cuffs():
-    from orthosim.sims import uncertainty as unc
+    from orthosim.sims.input import uncertainty as unc
 
     s = load_scenario("tremor-severe", ["cuffs.compliant=true", "uncertainty.cuff_stiffness=0.3",
                                         "uncertainty.seed=6"])

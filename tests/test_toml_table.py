@@ -1,4 +1,4 @@
-"""The one TOML validator (sims/toml_table.py): every file format reports bad input the same way."""
+"""The one TOML validator (sims/input/toml_table.py): every file format reports bad input the same way."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import pickle
 
 import pytest
 
-from orthosim.sims.check import SuiteError, load_suite
-from orthosim.sims.toml_table import ScenarioError, Table, read_toml
-from orthosim.sims.tune import TuningError, load_tuning
+from orthosim.sims.workflows.check import SuiteError, load_suite
+from orthosim.sims.input.toml_table import ScenarioError, Table, read_toml
+from orthosim.sims.workflows.tune import TuningError, load_tuning
 
 
 def _error(fn, *args) -> ScenarioError:

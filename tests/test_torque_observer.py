@@ -17,9 +17,9 @@ from orthosim.control import wrist_identification
 from orthosim.control.torque_observer import TorqueCanceller, TorqueOptions, WristModel
 from orthosim.control.wrist_identification import (choose_probes, clear_of_tremor, fit_impedance, hann_leakage,
                                                    robust_fit)
-from orthosim.sims.api import run_scenario
-from orthosim.sims.loop import build_model
-from orthosim.sims.scenario import load_scenario
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.engine.loop import build_model
+from orthosim.sims.input.scenario import load_scenario
 
 DT = 5e-4
 ARM_M = 0.03

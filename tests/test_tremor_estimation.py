@@ -64,7 +64,7 @@ def test_locks_within_documented_time(kind, synthetic):
     ("wflc", {"highpass_order": 6, "lowpass_order": 4, "harmonics": 2}),  # an 8-state front end, 2 harmonics
     ("bandpass", {"highpass_order": 5, "lowpass_order": 3})])
 def test_batch_of_identical_inputs_equals_single(kind, options, synthetic):
-    """Member b computes the bits it computes alone (sims/batch.py relies on it)."""
+    """Member b computes the bits it computes alone (sims/engine/batch.py relies on it)."""
     _, x, _ = synthetic
     single = run(kind, x[:3000, 1:2], **options)
     batch = run(kind, np.repeat(x[:3000, 1:2], 4, axis=1), **options)
@@ -140,7 +140,7 @@ def test_wflc_relocks_after_a_disturbance():
 def test_the_lag_metric_finds_a_known_delay_as_the_direct_cross_correlation(shift):
     """`tremor_metrics._lag_and_error` (the FFT cross-correlation) against the lag a direct sum over every
     candidate delay picks, on a noisy 6 Hz tremor delayed by `shift` samples."""
-    from orthosim.sims import tremor_metrics
+    from orthosim.sims.output import tremor_metrics
 
     fs, n = 2000.0, 3000
     rng = np.random.default_rng(5)

@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from orthosim.sims.api import run_scenario
-from orthosim.sims.loop import ArmGeometry, ForearmPlant, build_model
-from orthosim.sims.scenario import ScenarioError, load_scenario, validate
-from orthosim.sims.traces import TRACE_COLUMNS
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.engine.loop import ArmGeometry, ForearmPlant, build_model
+from orthosim.sims.input.scenario import ScenarioError, load_scenario, validate
+from orthosim.sims.output.traces import TRACE_COLUMNS
 
 
 def short(name="tremor-severe", duration=2.0, lock_on=1.0, *overrides):

@@ -1,4 +1,4 @@
-"""orthosim tune (sims/tune.py): the objective uses orthosim run's metrics, best.toml round-trips through
+"""orthosim tune (sims/workflows/tune.py): the objective uses orthosim run's metrics, best.toml round-trips through
 run_scenario, bad tuning files exit 2 naming the key, and the worker-process and Dask executors give the
 in-process result."""
 
@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from orthosim.sims.api import run_scenario
-from orthosim.sims.scenario import ScenarioError, load_scenario
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.input.scenario import ScenarioError, load_scenario
 from orthosim.sims import cli
-from orthosim.sims import tune as tune_mod
+from orthosim.sims.workflows import tune as tune_mod
 
 SHORT = ["duration_s=0.9", "metrics.lock_on_s=0.4", "orthosis.torque.identify=false"]  # cancelling from t = 0
 

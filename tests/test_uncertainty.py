@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from orthosim.actuator import PneumaticParams, model_config
-from orthosim.sims import uncertainty as unc
-from orthosim.sims.api import run_scenario
-from orthosim.sims.loop import build_model, make_controller_and_sensors, nominal_params
-from orthosim.sims.scenario import ScenarioError, builtin_names, load_scenario, read_toml, resolve, validate
+from orthosim.sims.input import uncertainty as unc
+from orthosim.sims.engine.api import run_scenario
+from orthosim.sims.engine.loop import build_model, make_controller_and_sensors, nominal_params
+from orthosim.sims.input.scenario import ScenarioError, builtin_names, load_scenario, read_toml, resolve, validate
 
 ISSUE = [f"uncertainty.{k}={v}" for k, v in unc.ISSUE_RANGES.items()]
 
@@ -88,7 +88,7 @@ def test_montecarlo_writes_per_run_rows_and_a_summary(tmp_path):
     import json
 
     from orthosim.sims.cli import main
-    from orthosim.sims.montecarlo import run_montecarlo
+    from orthosim.sims.workflows.montecarlo import run_montecarlo
 
     s = dataclasses.replace(scenario(), duration_s=0.6, settle_s=0.05, transient_s=0.2, checks=())
     rows, summary = run_montecarlo(s, 3, jobs=1, out_dir=tmp_path / "mc")
@@ -235,7 +235,7 @@ def test_the_plant_valve_differs_and_the_controller_keeps_the_nominal_one():
 
 
 def test_the_moment_arm_differs_and_the_orthosis_keeps_the_nominal_geometry():
-    from orthosim.sims.loop import ArmGeometry, ForearmPlant, orthosis_geometry
+    from orthosim.sims.engine.loop import ArmGeometry, ForearmPlant, orthosis_geometry
 
     s = scenario("uncertainty.moment_arm=0.1", "uncertainty.seed=5", name="tremor-severe")
     f = unc.sample(s).moment_arm
@@ -252,7 +252,7 @@ def test_the_moment_arm_differs_and_the_orthosis_keeps_the_nominal_geometry():
 
 
 def test_sensor_offsets_drifts_and_delay_are_drawn_per_run():
-    from orthosim.sims.loop import run_delay_ticks
+    from orthosim.sims.engine.loop import run_delay_ticks
 
     draws = [unc.sample(scenario(*WORLD, f"uncertainty.seed={i}")) for i in range(60)]
     offsets = np.array([(d.pressure_offset_a_pa, d.pressure_offset_b_pa) for d in draws])
@@ -275,9 +275,9 @@ def test_bad_world_ranges_name_the_key(override):
 
 
 def test_a_batch_runs_each_draw_as_its_single_run():
-    from orthosim.sims.api import simulation_traces
-    from orthosim.sims.batch import simulate_batch
-    from orthosim.sims.loop import simulate
+    from orthosim.sims.engine.api import simulation_traces
+    from orthosim.sims.engine.batch import simulate_batch
+    from orthosim.sims.engine.loop import simulate
 
     short = ["duration_s=0.6", "metrics.lock_on_s=0.2", "metrics.transient_s=0.2"]
     members = [scenario(*short, *WORLD, *WEARER, "uncertainty.moment_arm=0.1", f"uncertainty.seed={i}",
@@ -293,8 +293,8 @@ def test_draws_of_the_realistic_world_share_one_batch_and_montecarlo_gives_their
     """Each draw its own compiled model in one `mujoco.batch.Batch` (set_models; the plugin reads each
     member's valve), and `orthosim montecarlo`'s rows (runs batched) are those of `orthosim run` of the
     same draw, bit for bit."""
-    from orthosim.sims import batch
-    from orthosim.sims.montecarlo import METRICS, draw_scenario, run_montecarlo
+    from orthosim.sims.engine import batch
+    from orthosim.sims.workflows.montecarlo import METRICS, draw_scenario, run_montecarlo
 
     plants, real = [], batch.BatchForearmPlant
 
@@ -362,8 +362,8 @@ def test_the_realistic_world_draws_its_set_under_the_files_own_keys():
 def test_montecarlo_of_a_fault_scenario_batches_its_draws_with_the_fault(monkeypatch):
     """`orthosim montecarlo fault-supply-drop`: the draws run as one batch, each with the supply drop, and
     each row is `orthosim run` of the same draw (which has the fault)."""
-    from orthosim.sims import batch
-    from orthosim.sims.montecarlo import METRICS, draw_scenario, run_montecarlo
+    from orthosim.sims.engine import batch
+    from orthosim.sims.workflows.montecarlo import METRICS, draw_scenario, run_montecarlo
 
     sizes, real = [], batch.BatchForearmPlant
 

@@ -1,11 +1,11 @@
-"""The wearer's tremor torque generator, voluntary trajectories and CSV replay (sims/wearer.py)."""
+"""The wearer's tremor torque generator, voluntary trajectories and CSV replay (sims/input/wearer.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from orthosim.sims.wearer import (
+from orthosim.sims.input.wearer import (
     DATA_DIR,
     TremorConfig,
     VoluntaryConfig,

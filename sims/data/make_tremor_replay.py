@@ -2,7 +2,7 @@
 
     python sims/data/make_tremor_replay.py        # rewrites sims/data/tremor-replay.csv
 
-20 s at 250 Hz. `torque_nm`: the docs/parameters.md tremor model (`orthosim.sims.wearer`, kind "model",
+20 s at 250 Hz. `torque_nm`: the docs/parameters.md tremor model (`orthosim.sims.input.wearer`, kind "model",
 f0 = 5.5 Hz, A0 = 0.15 N·m, 2nd harmonic 20 %, drift and modulation at their defaults, seed 2012) plus a
 recorded-like noise floor (white 2 mN·m RMS and a slow baseline wander, OU σ = 5 mN·m, 3 s). `angle_rad`:
 the wrist's response to the clean model torque through the linear wrist impedance of the forearm model
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import scipy.signal
 
-from orthosim.sims.wearer import TremorConfig, member_rng, ou_process, tremor_torque
+from orthosim.sims.input.wearer import TremorConfig, member_rng, ou_process, tremor_torque
 
 OUT = Path(__file__).resolve().parent / "tremor-replay.csv"
 FS_FILE, FS_SIM, DURATION_S, SEED = 250, 2000, 20.0, 2012

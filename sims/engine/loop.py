@@ -33,8 +33,8 @@ from orthosim.actuator import PLUGIN_NAME, PneumaticParams
 from orthosim.actuator.params import write_plant_keys
 from orthosim.actuator.kernels import jit
 from orthosim.control.types import ControlOutput, Measurement
-from orthosim.sims.reference import ReferenceTable
-from orthosim.sims.scenario import Scenario, ScenarioError
+from orthosim.sims.input.reference import ReferenceTable
+from orthosim.sims.input.scenario import Scenario, ScenarioError
 
 VENT_COMMAND = -1.0
 #: Integrators whose step is mj_step1 + mj_step2 (MuJoCo: RK4 evaluates the dynamics four times).
@@ -206,11 +206,11 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
     except ValueError as exc:
         raise ScenarioError("plant", message=f"plant: {exc}") from None
     if scenario.cuffs is not None and scenario.cuffs.compliant:  # soft tissue under the cuffs
-        from orthosim.sims.soft_tissue import attach
+        from orthosim.sims.input.soft_tissue import attach
 
         attach(spec, scenario.cuffs)
     if scenario.uncertainty is not None:  # the true plant of this run's draw (docs/robustness.md)
-        from orthosim.sims.uncertainty import apply_to_spec
+        from orthosim.sims.input.uncertainty import apply_to_spec
 
         apply_to_spec(spec, scenario)
     try:
@@ -575,10 +575,10 @@ def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, ve
 
 def nominal_params(scenario: Scenario, params: PneumaticParams) -> PneumaticParams:
     """The parameters the controller and the strategy use: the model's, or with `[uncertainty]` the
-    nominal ones (the model then carries the run's perturbed plant; sims/uncertainty.py)."""
+    nominal ones (the model then carries the run's perturbed plant; sims/input/uncertainty.py)."""
     if scenario.uncertainty is None:
         return params
-    from orthosim.sims.uncertainty import nominal_params as nominal
+    from orthosim.sims.input.uncertainty import nominal_params as nominal
 
     return nominal(scenario, params)
 
@@ -587,7 +587,7 @@ def run_delay_ticks(scenario: Scenario) -> int:
     """Ticks between a sample and the valves: `controller.delay_ticks`, plus `[uncertainty]`'s draw."""
     if scenario.uncertainty is None:
         return scenario.controller.delay_ticks
-    from orthosim.sims.uncertainty import delay_ticks
+    from orthosim.sims.input.uncertainty import delay_ticks
 
     return delay_ticks(scenario)
 
@@ -610,7 +610,7 @@ def _fault_schedule(scenario: Scenario, times: np.ndarray, plant):
     """The scenario's `[[faults]]` as a per-tick `faults.FaultSchedule` (None without faults)."""
     if not scenario.faults:
         return None
-    from orthosim.sims.faults import make_schedule
+    from orthosim.sims.input.faults import make_schedule
 
     return make_schedule([scenario], times, plant)
 
@@ -659,7 +659,7 @@ def make_controller_and_sensors(scenario: Scenario, params: PneumaticParams, bat
                                      **scenario.controller.make_options)
         config = SensorConfig(**dict(scenario.sensors))
         if scenario.uncertainty is not None:
-            from orthosim.sims.uncertainty import sensor_config
+            from orthosim.sims.input.uncertainty import sensor_config
 
             config = sensor_config(scenario)
         sensors = SensorSuite(config, dt, batch_size, scenario.seed)
@@ -702,7 +702,7 @@ def simulate(scenario: Scenario, *, controller=None, sensors=None,
     loads = refs.load_position_m if plant.load_actuator is not None else None
     sampler = None
     if poses:
-        from orthosim.sims.recording import PoseSampler
+        from orthosim.sims.output.recording import PoseSampler
 
         sampler = PoseSampler(model, control_rate_hz=scenario.control_rate_hz, n_ticks=len(times))
     rec = run_loop(plant, controller, sensors, refs, nstep, vent=vent, load_commands=loads,
@@ -835,9 +835,9 @@ class WearerRun:
 
 def _wearer_modules():
     try:
-        from orthosim.sims import wearer
+        from orthosim.sims.input import wearer
     except ImportError as exc:
-        raise RunError(f"the wearer signals are not available (orthosim.sims.wearer: {exc})") from None
+        raise RunError(f"the wearer signals are not available (orthosim.sims.input.wearer: {exc})") from None
     try:
         from orthosim.control import tremor_estimation
     except ImportError as exc:
@@ -972,14 +972,14 @@ def simulate_wearer(scenario: Scenario, model: mujoco.MjModel, *, controller=Non
     """`simulate` for a model with a wearer (forearm_orthosis): the run of one member built by
     `runs.build_run` (B = 1, one MjData), driven by the tremor loop. `controller` / `sensors` replace the
     scenario's (stand-ins with the same methods)."""
-    from orthosim.sims.runs import build_run, member_plant
+    from orthosim.sims.engine.runs import build_run, member_plant
 
     run = build_run([scenario], [member_plant(scenario, model)])
     run.controller = controller or run.controller
     run.sensors = sensors or run.sensors
     sampler = None
     if poses:
-        from orthosim.sims.recording import PoseSampler
+        from orthosim.sims.output.recording import PoseSampler
 
         sampler = PoseSampler(model, control_rate_hz=scenario.control_rate_hz, n_ticks=len(run.times))
     (sim,) = run.simulate(progress, sampler)

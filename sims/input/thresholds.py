@@ -18,7 +18,7 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from orthosim.sims.toml_table import ScenarioError
+from orthosim.sims.input.toml_table import ScenarioError
 
 #: Threshold operators (ASCII; ≤ and ≥ are accepted as spellings of <= and >=).
 OPERATORS = {"<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}

@@ -4,7 +4,7 @@ A scenario says which model to run, for how long, what the cylinder should do (d
 stiffness), what the load does, which controller and sensors to use and which checks the run must pass.
 Built-ins live in `sims/scenarios/*.toml`; `orthosim list` prints their `description`.
 
-Every error is a `ScenarioError` (a `ValueError`, sims/toml_table.py) whose message names the dotted key,
+Every error is a `ScenarioError` (a `ValueError`, sims/input/toml_table.py) whose message names the dotted key,
 what was given and what is allowed; unknown keys are rejected with the closest valid name suggested. `load_scenario` also
 applies command-line overrides `key.path=value` (the value is a TOML literal; a bare word is a string).
 
@@ -25,13 +25,13 @@ from pathlib import Path
 from typing import Any
 
 from orthosim.actuator import PLANT_KEYS
-from orthosim.sims import thresholds
-from orthosim.sims.thresholds import Threshold
-from orthosim.sims.toml_table import ScenarioError, Table, convert, read_toml, require, show
+from orthosim.sims.input import thresholds
+from orthosim.sims.input.thresholds import Threshold
+from orthosim.sims.input.toml_table import ScenarioError, Table, convert, read_toml, require, show
 
-SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 #: Built-in models by name; a scenario's `model` may also be a path to an MJCF file.
-MODEL_DIR = Path(__file__).resolve().parent.parent / "models"
+MODEL_DIR = Path(__file__).resolve().parents[2] / "models"
 BUILTIN_MODELS = {"bench": "bench.xml", "forearm_orthosis": "forearm_orthosis.xml"}
 #: Models that carry the wearer (muscles and the tremor generator): they run the tremor loop.
 WEARER_MODELS = ("forearm_orthosis",)
@@ -165,8 +165,8 @@ class Scenario:
     checks: tuple[Threshold, ...] = ()  # in file order
     source: str | None = None
     # the wearer and the tremor suppression (models with a wearer, e.g. forearm_orthosis)
-    tremor: tuple[tuple[str, Any], ...] = ()  # fields of orthosim.sims.wearer.TremorConfig
-    voluntary: tuple[tuple[str, Any], ...] = ()  # fields of orthosim.sims.wearer.VoluntaryConfig
+    tremor: tuple[tuple[str, Any], ...] = ()  # fields of orthosim.sims.input.wearer.TremorConfig
+    voluntary: tuple[tuple[str, Any], ...] = ()  # fields of orthosim.sims.input.wearer.VoluntaryConfig
     strategy: str = "torque"
     estimator: str = "wflc"
     estimator_options: tuple[tuple[str, Any], ...] = ()  # fields of estimator_options(estimator)
@@ -174,12 +174,12 @@ class Scenario:
     cancel: Any = None  # orthosim.control.suppression.CancelGains
     torque: Any = None  # orthosim.control.torque_observer.TorqueOptions
     baseline: str = "auto"  # "auto" | "none" | a run folder with traces.csv
-    cuffs: Any = None  # orthosim.sims.soft_tissue.Cuffs (soft tissue under the cuffs), or None: rigid
+    cuffs: Any = None  # orthosim.sims.input.soft_tissue.Cuffs (soft tissue under the cuffs), or None: rigid
     lock_on_s: float = 2.0  # tremor metrics ignore t < lock_on_s
     # robustness (docs/robustness.md): the world, plant uncertainty sampled per run, faults injected mid-run
     world: str = DEFAULT_WORLD
-    uncertainty: Any = None  # orthosim.sims.uncertainty.Uncertainty, or None
-    faults: tuple[Any, ...] = ()  # orthosim.sims.faults.Fault, in file order
+    uncertainty: Any = None  # orthosim.sims.input.uncertainty.Uncertainty, or None
+    faults: tuple[Any, ...] = ()  # orthosim.sims.input.faults.Fault, in file order
 
     @property
     def has_wearer(self) -> bool:
@@ -227,7 +227,7 @@ class Scenario:
         worn but vented (`orthosis.mode = "off"`), without checks and without faults.
 
         Without faults: the baseline stands for the wearer's tremor without the orthosis's action, the
-        reference of every tremor reduction (the fault windows' too, sims/faults.py), and every fault kind
+        reference of every tremor reduction (the fault windows' too, sims/input/faults.py), and every fault kind
         is a failure of that action (supply, pressure sensors, valves). In the vented run a fault would
         also act only in part: the valves held at -1 connect the chambers to the exhaust, so a supply drop
         reaches none; no controller runs, so a faulty pressure reading feeds nothing and a stuck valve's
@@ -480,15 +480,15 @@ def _plant(t: Table, world: str) -> tuple[tuple[str, Any], ...]:
         except ValueError as exc:
             raise ScenarioError(t.key(name), message=f"{t.key(name)}: {exc}") from None
     if world == "realistic":
-        from orthosim.sims.uncertainty import REALISTIC_PLANT
+        from orthosim.sims.input.uncertainty import REALISTIC_PLANT
 
         values = {**REALISTIC_PLANT, **values}
     return tuple(values.items())
 
 
 def _checks(t: Table) -> tuple[Threshold, ...]:
-    """`[checks]`: `metric = "OP NUMBER"` or a list of them (sims/thresholds.py), metrics of CHECKABLE_METRICS."""
-    from orthosim.sims.metrics import CHECKABLE_METRICS
+    """`[checks]`: `metric = "OP NUMBER"` or a list of them (sims/input/thresholds.py), metrics of CHECKABLE_METRICS."""
+    from orthosim.sims.output.metrics import CHECKABLE_METRICS
 
     for name, raw in t.data.items():
         thresholds.refuse_bound_in_key(t.key(name), raw, CHECKABLE_METRICS)
@@ -578,22 +578,22 @@ def _world_delay(world: str) -> int:
     """`controller.delay_ticks` unless the file gives it: 0, or the realistic world's tick."""
     if world == "ideal":
         return 0
-    from orthosim.sims.uncertainty import REALISTIC_DELAY_TICKS
+    from orthosim.sims.input.uncertainty import REALISTIC_DELAY_TICKS
 
     return REALISTIC_DELAY_TICKS
 
 
 def _robustness(top: Table, duration_s: float, world: str, wearer: bool) -> dict[str, Any]:
-    """`[uncertainty]` (with the realistic world's ranges under it) and `[[faults]]` (sims/uncertainty.py,
-    sims/faults.py), only when given."""
+    """`[uncertainty]` (with the realistic world's ranges under it) and `[[faults]]` (sims/input/uncertainty.py,
+    sims/input/faults.py), only when given."""
     out: dict[str, Any] = {}
     if top.has("uncertainty") or world == "realistic":
-        from orthosim.sims.uncertainty import parse, world_table
+        from orthosim.sims.input.uncertainty import parse, world_table
 
         table = top.data.get("uncertainty")
         out["uncertainty"] = parse(table if world == "ideal" else world_table(table, wearer))
     if top.has("faults"):
-        from orthosim.sims.faults import parse_faults
+        from orthosim.sims.input.faults import parse_faults
 
         out["faults"] = parse_faults(top.data["faults"], duration_s)
     return out
@@ -601,7 +601,7 @@ def _robustness(top: Table, duration_s: float, world: str, wearer: bool) -> dict
 
 def _wearer_classes():
     try:
-        from orthosim.sims import wearer
+        from orthosim.sims.input import wearer
     except ImportError:
         return None, None
     return wearer.TremorConfig, wearer.VoluntaryConfig
@@ -648,7 +648,7 @@ def _wearer(top: Table, orthosis: Table) -> dict[str, Any]:
         raise ScenarioError("baseline", baseline, '"auto", "none" or the folder of an orthosis-off run')
     cuffs = None
     if top.has("cuffs"):
-        from orthosim.sims.soft_tissue import parse as parse_cuffs
+        from orthosim.sims.input.soft_tissue import parse as parse_cuffs
 
         cuffs = parse_cuffs(top.data["cuffs"])
     return dict(cuffs=cuffs,

@@ -3,7 +3,7 @@
 Writing a recording costs a fixed ~0.3–0.4 s to import the Rerun SDK (pyarrow and native bindings) and
 some tens of ms to log and save; on a run of about half a second that would be most of the run again.
 So `run_scenario` starts this module as a child process when the run starts (`start_recording`, with
-``subprocess``: ``sys.executable -m orthosim.sims.recording_writer``; not multiprocessing, so it works
+``subprocess``: ``sys.executable -m orthosim.sims.output.recording_writer``; not multiprocessing, so it works
 whatever the parent's main module is). While the parent simulates, the child imports rerun on the other
 core and pays the first-call costs of `recording.write_recording` (`_warm_up`). When the loop has
 finished, the parent hands over the model (as .mjb, `mj_saveModel`: exactly the model that ran), the
@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-MODULE = "orthosim.sims.recording_writer"
+MODULE = "orthosim.sims.output.recording_writer"
 #: The child's environment on top of ours. It never renders (skip loading GL at `import mujoco`), and
 #: does no heavy maths: one thread for OpenBLAS/OpenMP/MKL and Arrow's pool, whose worker threads would
 #: otherwise spin up at `import numpy` on the core the parent simulates on (import rerun: ~110 % CPU).
@@ -111,7 +111,7 @@ def _read_frame(stream) -> tuple[dict[str, Any], dict[str, np.ndarray]] | None:
 
 def _json_safe(metrics) -> dict[str, Any]:
     """The metrics as metrics.json holds them (NaN → null, numpy scalars → Python)."""
-    from orthosim.sims.metrics import json_safe
+    from orthosim.sims.output.metrics import json_safe
 
     return json_safe(metrics)
 
@@ -155,7 +155,7 @@ class InProcessRecording:
         self._answer["metrics"] = _json_safe(metrics)
 
     def finish(self) -> Path:
-        from orthosim.sims.recording import write_recording
+        from orthosim.sims.output.recording import write_recording
 
         if self._args is None:
             raise RecordingError("nothing to record: hand_over was not called")
@@ -227,8 +227,8 @@ class ChildRecording:
         """Send the model, traces and poses (and the baseline run's tremor-motion columns) to the child,
         from a thread (returns at once). `metrics_to_follow`: the run's metrics will be sent by
         `hand_over_metrics`; the child logs the scene and signals meanwhile."""
-        from orthosim.sims.recording import _as_poses, _columns
-        from orthosim.sims.recording_answer import baseline_columns, has_tremor_motion
+        from orthosim.sims.output.recording import _as_poses, _columns
+        from orthosim.sims.output.recording_answer import baseline_columns, has_tremor_motion
 
         t0 = time.perf_counter()
         self.stats["hand_over_at_s"] = time.monotonic() - self._started
@@ -257,8 +257,8 @@ class ChildRecording:
         """Send the run's metrics (for the summary) after the data, from a thread; and, for a run handed
         over with its baseline, the tremor spectrum, computed here (a few ms: this process has scipy
         loaded already, the child need not import it)."""
-        from orthosim.sims.recording import _columns
-        from orthosim.sims.recording_answer import has_tremor_motion, spectrum_plot
+        from orthosim.sims.output.recording import _columns
+        from orthosim.sims.output.recording_answer import has_tremor_motion, spectrum_plot
 
         metrics = _json_safe(metrics)
         self._metrics = metrics
@@ -320,7 +320,7 @@ class ChildRecording:
                 self.stats["child"] = child
                 for text in events["done"].get("warnings", []):
                     warnings.warn(text, stacklevel=3)
-                from orthosim.sims.recording import commit_recording
+                from orthosim.sims.output.recording import commit_recording
 
                 return commit_recording(self.path)
             code = self.proc.wait()
@@ -359,7 +359,7 @@ class ChildRecording:
         self._close()
 
     def _remove_partial(self) -> None:
-        from orthosim.sims.recording import partial_path
+        from orthosim.sims.output.recording import partial_path
 
         try:
             os.unlink(partial_path(self.path))
@@ -460,12 +460,12 @@ def _warm_up(stop: threading.Event, tremor: bool = False) -> list[str]:
     import mujoco
     import pyarrow.compute  # noqa: F401
 
-    from orthosim.sims import recording as R
-    from orthosim.sims.recording_answer import SpectrumPlot
+    from orthosim.sims.output import recording as R
+    from orthosim.sims.output.recording_answer import SpectrumPlot
 
     done = ["pyarrow.compute"]
     if tremor:  # the write needs tremor_metrics.tremor_motion: scipy.signal is imported with it
-        import orthosim.sims.tremor_metrics  # noqa: F401
+        import orthosim.sims.output.tremor_metrics  # noqa: F401
 
         done.append("tremor_metrics")
     if stop.is_set():
@@ -494,7 +494,7 @@ def _warm_up(stop: threading.Event, tremor: bool = False) -> list[str]:
 
 def _child_write(meta: dict[str, Any], arrays: dict[str, np.ndarray], header: dict[str, Any],
                  timings: dict[str, float], receiver: _Receiver | None = None) -> tuple[Path, list[str]]:
-    from orthosim.sims import recording as R
+    from orthosim.sims.output import recording as R
 
     model = _model_from_bytes(arrays.pop("model.mjb"))
     traces = {k[len("traces/"):]: v for k, v in arrays.items() if k.startswith("traces/")}
@@ -539,7 +539,7 @@ class _Receiver(threading.Thread):
                 header, arrays = frame
                 self.metrics = header["metrics"]
                 if "frequency_hz" in arrays:
-                    from orthosim.sims.recording_answer import SpectrumPlot
+                    from orthosim.sims.output.recording_answer import SpectrumPlot
 
                     self.spectrum = SpectrumPlot(bands_hz={k: tuple(v) for k, v in header["bands_hz"].items()},
                                                  **arrays)
@@ -590,7 +590,7 @@ def main() -> int:
         import rerun  # noqa: F401 - the SDK's fixed cost, paid while the parent simulates
 
         stage = "import"
-        from orthosim.sims import recording  # noqa: F401 - and mujoco with it
+        from orthosim.sims.output import recording  # noqa: F401 - and mujoco with it
 
         timings["import_s"] = time.perf_counter() - t
         t = time.perf_counter()  # (its tiny write only while the parent is still simulating)
@@ -625,7 +625,7 @@ def main() -> int:
             say("error", type=type(exc).__name__, message=str(exc), stage=stage)
         except OSError:  # the parent is gone: nobody else will remove a partial file
             if stage == "write":
-                from orthosim.sims.recording import partial_path
+                from orthosim.sims.output.recording import partial_path
 
                 with contextlib.suppress(OSError):
                     os.unlink(partial_path(meta["path"]))

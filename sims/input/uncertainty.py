@@ -195,7 +195,7 @@ _FACTOR_FIELDS = frozenset(name for name, _, law in SLOTS if law in _MULTIPLIERS
 
 def parse(table: Any, key: str = "uncertainty") -> Uncertainty:
     """Validate a `[uncertainty]` table; raises `ScenarioError` naming the key."""
-    from orthosim.sims.toml_table import ScenarioError, Table
+    from orthosim.sims.input.toml_table import ScenarioError, Table
 
     t = Table(table, key)
     t.reject_unknown(KEYS)
@@ -277,7 +277,7 @@ def perturbed_params(nominal, draw: Draw):
     try:
         return nominal.with_values(**values)
     except ValueError as exc:
-        from orthosim.sims.scenario import ScenarioError
+        from orthosim.sims.input.scenario import ScenarioError
 
         raise ScenarioError("uncertainty", message=f"uncertainty: the draw (seed {draw.seed}) gives an "
                             f"impossible plant: {exc}") from None
@@ -300,7 +300,7 @@ def apply_to_spec(spec, scenario) -> Draw | None:
         apply_wearer(spec, draw)
     if scenario.uncertainty.moment_arm:
         if not scenario.has_wearer:
-            from orthosim.sims.scenario import ScenarioError
+            from orthosim.sims.input.scenario import ScenarioError
 
             raise ScenarioError("uncertainty.moment_arm", message="uncertainty.moment_arm needs a model with a "
                                 "wearer (the cylinder's pivots on the cuffs), e.g. model = \"forearm_orthosis\"")
@@ -313,8 +313,8 @@ def apply_to_spec(spec, scenario) -> Draw | None:
 def scale_cuffs(spec, scenario, factor: float) -> None:
     """Every compliant cuff coupling's stiffness and damping × factor (the same tissue, firmer or softer;
     its damping keeps its loss factor)."""
-    from orthosim.sims.scenario import ScenarioError
-    from orthosim.sims.soft_tissue import COUPLINGS, CUFFS, joint_name
+    from orthosim.sims.input.scenario import ScenarioError
+    from orthosim.sims.input.soft_tissue import COUPLINGS, CUFFS, joint_name
 
     if scenario.cuffs is None or not scenario.cuffs.compliant:
         raise ScenarioError("uncertainty.cuff_stiffness", message="uncertainty.cuff_stiffness needs compliant "
@@ -349,7 +349,7 @@ WEARER_JOINTS = (("wrist", "wrist_muscle"), ("elbow", "elbow_muscle"))
 def _wearer_joints(spec) -> dict[str, tuple]:
     """{"wrist" | "elbow": (muscle actuator, joint, segment body)} of a spec; `ScenarioError` naming the
     first wearer key when the model has no wearer."""
-    from orthosim.sims.scenario import ScenarioError
+    from orthosim.sims.input.scenario import ScenarioError
 
     out = {}
     for side, muscle in WEARER_JOINTS:
@@ -402,7 +402,7 @@ def apply_wearer(spec, draw: Draw) -> None:
     (the hand segment's mass and inertia × s, s = 1 + (f − 1)·M_ww/M_hand, so M_ww × f exactly: the cuff
     and the rod keep theirs), the forearm segment's mass and inertia, each joint's passive stiffness
     and damping, each muscle's kp and kv."""
-    from orthosim.sims.scenario import ScenarioError
+    from orthosim.sims.input.scenario import ScenarioError
 
     joints = _wearer_joints(spec)
     if draw.wrist_inertia != 1.0:

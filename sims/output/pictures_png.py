@@ -1,4 +1,4 @@
-"""The workflow pictures of `sims/pictures.py` as PNG files, for papers and reports, drawn with
+"""The workflow pictures of `sims/output/pictures.py` as PNG files, for papers and reports, drawn with
 matplotlib — an optional dependency: ``pip install "orthosim[plot]"`` (the recordings need only Rerun;
 a static figure needs a plotting library, and matplotlib is the one most users already have).
 
@@ -34,7 +34,7 @@ def require_matplotlib():
 
 
 def _save(fig, path) -> Path:
-    from orthosim.sims.traces import atomic_write
+    from orthosim.sims.output.traces import atomic_write
 
     return atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=150), binary=True)
 
@@ -66,7 +66,7 @@ def bode_png(path, metrics: Mapping[str, Any]) -> Path:
 
 
 def distributions_png(path, rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> Path:
-    from orthosim.sims.pictures import histogram, montecarlo_metrics
+    from orthosim.sims.output.pictures import histogram, montecarlo_metrics
 
     plt = require_matplotlib()
     values = {k: v for k, v in montecarlo_metrics(rows, summary).items() if len(v)}

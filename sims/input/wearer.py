@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 import scipy.signal
 
-DATA_DIR = Path(__file__).resolve().parent / "data"
+DATA_DIR = Path(__file__).resolve().parents[1] / "data"
 TREMOR_KINDS = ("model", "noise", "replay")
 TREMOR_COLUMNS = ("torque_nm", "angle_rad")
 VOLUNTARY_KINDS = ("hold", "sine", "min_jerk", "replay")

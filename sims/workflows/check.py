@@ -33,15 +33,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, IO
 
-from orthosim.sims import thresholds as thresholds_mod
-from orthosim.sims.parallel import run_ordered
-from orthosim.sims.thresholds import Threshold, fmt_value
-from orthosim.sims.toml_table import ScenarioError, Table, read_toml, require
+from orthosim.sims.input import thresholds as thresholds_mod
+from orthosim.sims.workflows.parallel import run_ordered
+from orthosim.sims.input.thresholds import Threshold, fmt_value
+from orthosim.sims.input.toml_table import ScenarioError, Table, read_toml, require
 
 if TYPE_CHECKING:  # the parser is built in sims/cli.py
     import argparse
 
-SUITE_DIR = Path(__file__).resolve().parent / "suites"
+SUITE_DIR = Path(__file__).resolve().parents[1] / "suites"
 DEFAULT_SUITE = "default"
 _CASE_NAME_RE = re.compile(r"^[A-Za-z0-9_+-]+$")
 #: metrics.json entries that are not metrics (the scenario echoed back, the scenario's own verdicts).
@@ -134,7 +134,7 @@ def _suite(path: Path, top: Table) -> Suite:
 
 
 def _case(path: Path, t: Table, default_checks: bool) -> Case:
-    from orthosim.sims.scenario import builtin_names, load_scenario
+    from orthosim.sims.input.scenario import builtin_names, load_scenario
 
     t.reject_unknown(_CASE_KEYS)
     if not t.has("scenario"):
@@ -264,8 +264,8 @@ def metric_names(scenario) -> list[str] | None:
     if getattr(scenario, "has_wearer", False):
         return None  # run_scenario adds the tremor metrics (against a baseline run): known after the run
     try:
-        from orthosim.sims import metrics as metrics_mod
-        from orthosim.sims.traces import EXTRA_COLUMNS, TRACE_COLUMNS, Traces
+        from orthosim.sims.output import metrics as metrics_mod
+        from orthosim.sims.output.traces import EXTRA_COLUMNS, TRACE_COLUMNS, Traces
 
         dt = scenario.control_dt_s
         n = int(round((scenario.settle_s + scenario.duration_s) / dt))
@@ -353,8 +353,8 @@ def _case_spec(case: Case, out_dir: Path | None, rrd: bool) -> dict[str, Any]:
 
 def run_case(spec: dict[str, Any]) -> dict[str, Any]:
     """Run one case (in this process or a worker): the flattened metrics, or the error."""
-    from orthosim.sims.api import run_scenario
-    from orthosim.sims.loop import RunError
+    from orthosim.sims.engine.api import run_scenario
+    from orthosim.sims.engine.loop import RunError
 
     t0 = time.perf_counter()
     out: dict[str, Any] = {"out_dir": spec["out_dir"]}
@@ -523,7 +523,7 @@ def summary_json(result: SuiteResult) -> dict[str, Any]:
 
 
 def _write_text(path: Path, text: str) -> None:
-    from orthosim.sims.traces import atomic_write
+    from orthosim.sims.output.traces import atomic_write
 
     atomic_write(path, lambda f: f.write(text))
 
@@ -597,7 +597,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     try:
         summary = summary_json(result)
         _write_text(out / "check.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
-        from orthosim.sims.pictures import write_check_summary  # for `orthosim view OUT`
+        from orthosim.sims.output.pictures import write_check_summary  # for `orthosim view OUT`
 
         written = [out / "check.json", write_check_summary(out / "check.rrd", summary)]
         if args.junit is not None:

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 from urllib.parse import quote
 
-from orthosim.sims.recording import PARTIAL_SUFFIX, RECORDING_FILENAME
+from orthosim.sims.output.recording import PARTIAL_SUFFIX, RECORDING_FILENAME
 
 if TYPE_CHECKING:  # the parser is built in sims/cli.py
     import argparse

@@ -33,10 +33,10 @@ import numpy as np
 
 from orthosim.actuator import kernels as _k
 from orthosim.control.sensors import SensorConfig, SensorSuite
-from orthosim.sims import loop as _loop
-from orthosim.sims.loop import ForearmPlant, PLANT_WIDTH, PlantState, Simulation, _gather_state, _packed_views
-from orthosim.sims.scenario import Scenario, ScenarioError
-from orthosim.sims.uncertainty import sample
+from orthosim.sims.engine import loop as _loop
+from orthosim.sims.engine.loop import ForearmPlant, PLANT_WIDTH, PlantState, Simulation, _gather_state, _packed_views
+from orthosim.sims.input.scenario import Scenario, ScenarioError
+from orthosim.sims.input.uncertainty import sample
 
 # Scenario fields that must be equal across a batch (one model, one loop); the others may differ.
 SHARED_FIELDS = ("duration_s", "settle_s", "control_rate_hz", "physics", "controller", "sensors",
@@ -239,7 +239,7 @@ def simulate_batch(scenarios: Sequence[Scenario], *, nthread: int = 0,
     model, the orthosis's cuff geometry, the delay and the sensors but for their offsets and drifts
     (`runs.loop_key`); members that do not run as one batch per such group, in turn. Each member keeps
     its own `[[faults]]`. `model`, if given, is that of the members' single draw."""
-    from orthosim.sims.runs import build_run, loop_key, member_plant
+    from orthosim.sims.engine.runs import build_run, loop_key, member_plant
 
     scenarios = list(scenarios)
     check_batchable(scenarios)
@@ -294,7 +294,7 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 0, baselines: dic
     Members that differ in a `SHARED_FIELDS` value (e.g. `orthosim tune` searching `[orthosis.torque]`
     keys) run as one batch per group of equal values. Returns [(Traces, metrics)] in the order of
     `scenarios`."""
-    from orthosim.sims.api import run_metrics, sim_observer, simulation_traces
+    from orthosim.sims.engine.api import run_metrics, sim_observer, simulation_traces
 
     scenarios = list(scenarios)
     baselines = {} if baselines is None else baselines
@@ -319,7 +319,7 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 0, baselines: dic
         elif str(s.baseline) == "none":
             base, source = None, None
         else:
-            from orthosim.sims.traces import Traces
+            from orthosim.sims.output.traces import Traces
 
             base, source = Traces.read_csv(f"{s.baseline}/traces.csv"), str(s.baseline)
         metrics = run_metrics(traces, s, stable=not sim.recording.unstable, baseline_traces=base,

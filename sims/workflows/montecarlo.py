@@ -4,7 +4,7 @@
                         [--duration S] [--set KEY=VALUE ...]
 
 Run i (i = 0 … N−1) is the scenario with `uncertainty.seed = K + i` (a new plant, sensor-noise level and
-friction each run; sims/uncertainty.py). The scenario's own `[uncertainty]` ranges are used, or the
+friction each run; sims/input/uncertainty.py). The scenario's own `[uncertainty]` ranges are used, or the
 issue's (`uncertainty.ISSUE_RANGES`: α ±15 %, dead volumes ±30 %, discharge coefficient ±20 %, supply
 ±10 %, friction ×/÷3, sensor noise ×1–3) when it has none. The scenario seed (tremor realisation,
 sensor-noise sequence) stays fixed unless `--vary-seed` (then seed = scenario seed + i as well). Tremor
@@ -37,7 +37,7 @@ import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from orthosim.sims.parallel import run_ordered
+from orthosim.sims.workflows.parallel import run_ordered
 
 if TYPE_CHECKING:  # the parser is built in sims/cli.py
     import argparse
@@ -53,7 +53,7 @@ METRICS = (
 
 def draw_scenario(scenario, i: int, first_draw: int = 0, vary_seed: bool = False):
     """The scenario of run i: its uncertainty ranges (or the issue's) with seed first_draw + i."""
-    from orthosim.sims.uncertainty import ISSUE_RANGES, Uncertainty
+    from orthosim.sims.input.uncertainty import ISSUE_RANGES, Uncertainty
 
     u = scenario.uncertainty if scenario.uncertainty is not None else Uncertainty(**ISSUE_RANGES)
     u = dataclasses.replace(u, seed=first_draw + i)
@@ -69,7 +69,7 @@ BATCH_RUNS = 32
 
 
 def _draw_row(scenario) -> dict[str, Any]:
-    from orthosim.sims.uncertainty import sample
+    from orthosim.sims.input.uncertainty import sample
 
     draw = sample(scenario).as_dict()
     row: dict[str, Any] = {"draw": draw.pop("seed"), "seed": scenario.seed}
@@ -90,7 +90,7 @@ def _metrics_row(scenario, metrics: dict[str, Any], wall_time_s: float) -> dict[
 
 def _run_one(scenario) -> dict[str, Any]:
     """One perturbed run: a flat row."""
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine.api import run_scenario
 
     t0 = time.perf_counter()
     try:
@@ -106,7 +106,7 @@ def _run_one(scenario) -> dict[str, Any]:
 
 def _batched(scenario) -> bool:
     """The draws run in batches: a tremor scenario whose draws can share one loop."""
-    from orthosim.sims.batch import draws_share_a_loop
+    from orthosim.sims.engine.batch import draws_share_a_loop
 
     return scenario.has_wearer and draws_share_a_loop(scenario.uncertainty)
 
@@ -117,7 +117,7 @@ def _run_chunk(scenarios: list) -> list[dict[str, Any]]:
     run of a batch that raised and a batch's unstable runs one by one, as `orthosim run` (each failure then
     with its own error: a batch has no guard to name the quantity that diverged)."""
     if len(scenarios) > 1 and scenarios[0].has_wearer:
-        from orthosim.sims.batch import run_batch
+        from orthosim.sims.engine.batch import run_batch
 
         t0 = time.perf_counter()
         try:
@@ -167,7 +167,7 @@ def summarise(rows: list[dict[str, Any]], scenario_name: str, ranges: dict[str, 
 def run_montecarlo(scenario, runs: int, *, jobs: int = 2, out_dir: str | Path | None = None,
                    first_draw: int = 0, vary_seed: bool = False, progress=None):
     """Run `runs` perturbed copies of `scenario` (a `Scenario`) on `jobs` processes: (rows, summary)."""
-    from orthosim.sims.uncertainty import ISSUE_RANGES
+    from orthosim.sims.input.uncertainty import ISSUE_RANGES
 
     scenarios = [draw_scenario(scenario, i, first_draw, vary_seed) for i in range(runs)]
     rows: list[dict[str, Any] | None] = [None] * runs
@@ -224,9 +224,9 @@ class Interrupted(KeyboardInterrupt):
 
 
 def write_outputs(out: Path, rows, summary) -> None:
-    """runs.csv, summary.json and distributions.rrd (sims/pictures.py), each atomically (temporary name,
+    """runs.csv, summary.json and distributions.rrd (sims/output/pictures.py), each atomically (temporary name,
     then rename)."""
-    from orthosim.sims.traces import atomic_write
+    from orthosim.sims.output.traces import atomic_write
 
     names: list[str] = []
     for r in rows:
@@ -240,7 +240,7 @@ def write_outputs(out: Path, rows, summary) -> None:
     atomic_write(out / "runs.csv", lambda f: f.write(text))
     js = json.dumps(summary, indent=2, allow_nan=False, default=str) + "\n"
     atomic_write(out / "summary.json", lambda f: f.write(js))
-    from orthosim.sims.pictures import write_distributions  # the histograms, for `orthosim view DIR`
+    from orthosim.sims.output.pictures import write_distributions  # the histograms, for `orthosim view DIR`
 
     write_distributions(out / "distributions.rrd", rows, summary)
 
@@ -263,11 +263,11 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
-    from orthosim.sims.loop import RunError
-    from orthosim.sims.scenario import ScenarioError, load_scenario
+    from orthosim.sims.engine.loop import RunError
+    from orthosim.sims.input.scenario import ScenarioError, load_scenario
 
     if args.png is not None:  # before the runs: a missing extra is bad input
-        from orthosim.sims.pictures_png import PlotExtraMissing, require_matplotlib
+        from orthosim.sims.output.pictures_png import PlotExtraMissing, require_matplotlib
 
         try:
             require_matplotlib()
@@ -297,7 +297,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     print(format_summary(summary))
     print(f"  wrote {out / 'runs.csv'}, {out / 'summary.json'}, {out / 'distributions.rrd'}")
     if args.png is not None:
-        from orthosim.sims.pictures_png import distributions_png
+        from orthosim.sims.output.pictures_png import distributions_png
 
         print(f"  wrote {distributions_png(args.png, rows, summary)}")
     return 0 if summary["failures"] == 0 else 1

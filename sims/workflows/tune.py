@@ -35,12 +35,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from orthosim.sims.toml_table import ScenarioError, Table, read_toml, require
+from orthosim.sims.input.toml_table import ScenarioError, Table, read_toml, require
 
 if TYPE_CHECKING:  # the parser is built in sims/cli.py
     import argparse
 
-DEFAULT_TUNING = Path(__file__).resolve().parent / "tuning" / "default.toml"
+DEFAULT_TUNING = Path(__file__).resolve().parents[1] / "tuning" / "default.toml"
 # metrics a weight may name (numeric entries of metrics.json for tremor scenarios)
 WEIGHTABLE = ("tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db", "tremor_reduction_band_db",
               "tremor_amplitude_deg", "resistance_n_rms", "voluntary_error_deg", "voluntary_error_change_pct",
@@ -176,8 +176,8 @@ def member_overrides(keys, x, seed: int | None, run_overrides) -> list[str]:
 def evaluate_members(members: list[tuple[str, list[str]]], nthread: int = 0) -> list[dict[str, Any]]:
     """Run [(scenario name or path, overrides)] as one batch; return each member's numeric metrics.
     A top-level function of plain data, so that any executor (Dask included) can run it."""
-    from orthosim.sims.batch import run_batch
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.engine.batch import run_batch
+    from orthosim.sims.input.scenario import load_scenario
 
     scenarios = [load_scenario(name, ov) for name, ov in members]
     results = run_batch(scenarios, nthread=nthread, baselines=_BASELINES)
@@ -402,7 +402,7 @@ def pareto_mask(points: np.ndarray) -> np.ndarray:
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     """tuning.csv, whole or not at all."""
-    from orthosim.sims.traces import atomic_write
+    from orthosim.sims.output.traces import atomic_write
 
     def write(f) -> None:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -454,7 +454,7 @@ def dump_toml(data: dict[str, Any], header: str = "") -> str:
 
 def scenario_file(name: str, overrides: list[str], title: str) -> str:
     """The scenario file `name` (built-in or path) with `overrides` applied, as TOML text."""
-    from orthosim.sims.scenario import apply_overrides, resolve
+    from orthosim.sims.input.scenario import apply_overrides, resolve
 
     path = resolve(name)
     data = apply_overrides(read_toml(path), overrides)
@@ -473,7 +473,7 @@ def write_tradeoff(path: Path, rows: list[dict[str, Any]], best_index: int, defa
     import rerun as rr
     import rerun.blueprint as rrb
 
-    from orthosim.sims.recording import recording_file
+    from orthosim.sims.output.recording import recording_file
 
     pts = np.array([[r[f"mean.{k}"] for k in TRADE] for r in rows], dtype=float)
     obj = np.array([r["objective"] for r in rows], dtype=float)
@@ -518,7 +518,7 @@ def write_tradeoff(path: Path, rows: list[dict[str, Any]], best_index: int, defa
 
 def default_point(scenario: str, keys: list[str], run_overrides) -> np.ndarray:
     """The scenario's own values of the searched keys."""
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.input.scenario import load_scenario
 
     from orthosim.control.torque_observer import TorqueOptions
 
@@ -534,7 +534,7 @@ def default_point(scenario: str, keys: list[str], run_overrides) -> np.ndarray:
 
 def validate_bounds(scenarios: list[str], tuning: Tuning) -> None:
     """Every scenario loads with the run overrides and each bound's low and high (ScenarioError names the key)."""
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.input.scenario import load_scenario
 
     keys = list(tuning.bounds)
     for name in scenarios:
@@ -549,9 +549,9 @@ def tune(scenarios: list[str], tuning: Tuning, *, budget: int, out: Path, seed: 
     from scipy.optimize import NonlinearConstraint, differential_evolution
     from scipy.stats import qmc
 
-    from orthosim.sims.batch import check_batchable
-    from orthosim.sims.scenario import load_scenario
-    from orthosim.sims.traces import atomic_write_text
+    from orthosim.sims.engine.batch import check_batchable
+    from orthosim.sims.input.scenario import load_scenario
+    from orthosim.sims.output.traces import atomic_write_text
 
     validate_bounds(scenarios, tuning)
     check_batchable([load_scenario(n, tuning.run_overrides) for n in scenarios])
@@ -712,7 +712,7 @@ def make_executor(kind: str, scheduler: str | None = None, workers: int | None =
     if kind == "inline":
         return Workers(InlineExecutor(), 1, 0, lambda ok: None)
     if kind == "local":
-        from orthosim.sims.parallel import process_pool, terminate
+        from orthosim.sims.workflows.parallel import process_pool, terminate
 
         n = workers or os.cpu_count() or 1
         pool = process_pool(n)
@@ -731,7 +731,7 @@ def make_executor(kind: str, scheduler: str | None = None, workers: int | None =
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from orthosim.sims.loop import RunError
+    from orthosim.sims.engine.loop import RunError
 
     def error(msg: str, code: int) -> int:
         print(f"orthosim tune: error: {msg}", file=sys.stderr)

@@ -66,7 +66,7 @@ _RANGES = {"along_n_per_mm": (0.01, 100.0), "across_n_per_mm": (0.01, 100.0),
 
 def parse(table: Any, key: str = "cuffs") -> Cuffs:
     """Validate a `[cuffs]` table; raises `ScenarioError` naming the key."""
-    from orthosim.sims.toml_table import ScenarioError, Table
+    from orthosim.sims.input.toml_table import ScenarioError, Table
 
     t = Table(table, key)
     t.reject_unknown(("compliant",) + tuple(_RANGES))
@@ -87,7 +87,7 @@ def joint_name(cuff: str, coupling: str) -> str:
 def attach(spec: mujoco.MjSpec, cuffs: Cuffs) -> None:
     """Give each cuff body its three compliant joints (in place, before compiling); keyframes keep their
     values and put the new joints at 0."""
-    from orthosim.sims.loop import RunError
+    from orthosim.sims.engine.loop import RunError
 
     bodies = [spec.body(name) for name in CUFFS]
     missing = [name for name, b in zip(CUFFS, bodies) if b is None]

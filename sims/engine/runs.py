@@ -26,9 +26,9 @@ import mujoco
 import numpy as np
 
 from orthosim.actuator import PneumaticParams
-from orthosim.sims import loop as _loop
-from orthosim.sims.loop import ArmGeometry, ForearmPlant, Simulation, WearerRun
-from orthosim.sims.scenario import Scenario, ScenarioError
+from orthosim.sims.engine import loop as _loop
+from orthosim.sims.engine.loop import ArmGeometry, ForearmPlant, Simulation, WearerRun
+from orthosim.sims.input.scenario import Scenario, ScenarioError
 
 
 @dataclasses.dataclass
@@ -60,8 +60,8 @@ def member_plant(scenario: Scenario, model: mujoco.MjModel | None = None) -> Mem
 def loop_key(scenario: Scenario, plant: MemberPlant) -> tuple:
     """What a member must share with the others of its run: `MemberPlant.loop_key`, the delay and the
     sensor config but for the members' own offsets and drifts."""
-    from orthosim.sims.batch import shared_sensor_config
-    from orthosim.sims.uncertainty import sensor_config
+    from orthosim.sims.engine.batch import shared_sensor_config
+    from orthosim.sims.input.uncertainty import sensor_config
 
     return plant.loop_key(), _loop.run_delay_ticks(scenario), shared_sensor_config(sensor_config(scenario))
 
@@ -95,7 +95,7 @@ class Run:
         its scenario alone. A member's recording, references and estimator outputs (T, 1, ...) are views
         of its column of the run's (T, B, ...) arrays (no copies: traces copy what they keep)."""
         from orthosim.control.desired import desired_pressures
-        from orthosim.sims.reference import OnlineReferenceTable
+        from orthosim.sims.input.reference import OnlineReferenceTable
 
         b, p0 = self.batch_size, self.plants[0]
         base_k = np.broadcast_to(np.asarray(self.suppressor.base_stiffness_n_m, dtype=float), (b,))
@@ -139,9 +139,9 @@ def build_run(scenarios: Sequence[Scenario], plants: Sequence[MemberPlant], *, b
     one loop (`loop_key`; `batch.check_batchable`). `batched`: the members on a `batch.BatchForearmPlant`
     (a `mujoco.batch.Batch` on `nthread` threads, each member its own model if the draws differ),
     else one `loop.ForearmPlant` (B = 1 only; with the divergence guard and pose sampling)."""
-    from orthosim.sims.batch import BatchForearmPlant, MemberSeededSensors, check_batchable
-    from orthosim.sims.faults import make_schedule
-    from orthosim.sims.uncertainty import sensor_config
+    from orthosim.sims.engine.batch import BatchForearmPlant, MemberSeededSensors, check_batchable
+    from orthosim.sims.input.faults import make_schedule
+    from orthosim.sims.input.uncertainty import sensor_config
 
     scenarios, plants = list(scenarios), list(plants)
     check_batchable(scenarios)

@@ -19,11 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from orthosim.sims import metrics as metrics_mod
-from orthosim.sims import thresholds
-from orthosim.sims.loop import simulate
-from orthosim.sims.scenario import Scenario, load_scenario
-from orthosim.sims.traces import Traces, from_simulation
+from orthosim.sims.output import metrics as metrics_mod
+from orthosim.sims.input import thresholds
+from orthosim.sims.engine.loop import simulate
+from orthosim.sims.input.scenario import Scenario, load_scenario
+from orthosim.sims.output.traces import Traces, from_simulation
 
 
 @dataclass
@@ -98,12 +98,12 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
     if duration_s is not None:
         scenario = scenario.with_duration(duration_s)
         if scenario.transient_s >= scenario.duration_s:
-            from orthosim.sims.scenario import ScenarioError
+            from orthosim.sims.input.scenario import ScenarioError
 
             raise ScenarioError("--duration", duration_s, f"a duration longer than metrics.transient_s "
                                 f"({scenario.transient_s:g} s)")
         if scenario.has_wearer and scenario.lock_on_s + 0.5 > scenario.duration_s:
-            from orthosim.sims.scenario import ScenarioError
+            from orthosim.sims.input.scenario import ScenarioError
 
             raise ScenarioError("--duration", duration_s, f"a duration at least 0.5 s longer than "
                                 f"metrics.lock_on_s ({scenario.lock_on_s:g} s)")
@@ -112,8 +112,8 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
 
     record_rrd = rrd and out_dir is not None
     recording = None
-    if record_rrd:  # the writer process imports rerun while we simulate (sims/recording_writer.py)
-        from orthosim.sims import recording_writer
+    if record_rrd:  # the writer process imports rerun while we simulate (sims/output/recording_writer.py)
+        from orthosim.sims.output import recording_writer
 
         recording = recording_writer.start_recording(Path(out_dir) / "recording.rrd",
                                                      scenario_name=scenario.name, seed=scenario.seed,
@@ -156,8 +156,8 @@ def _run(scenario, out_dir, controller, sensors, callback, progress, baseline, r
     }
     metrics["scenario_config"] = _scenario_dict(scenario)
     if scenario.uncertainty is not None or scenario.faults:  # docs/robustness.md
-        from orthosim.sims import faults as faults_mod
-        from orthosim.sims import uncertainty as uncertainty_mod
+        from orthosim.sims.input import faults as faults_mod
+        from orthosim.sims.input import uncertainty as uncertainty_mod
 
         drawn = uncertainty_mod.describe(scenario, sim.params, sim.model)
         if drawn is not None:
@@ -174,8 +174,8 @@ def _run(scenario, out_dir, controller, sensors, callback, progress, baseline, r
             _write_outputs(base_result.out_dir, base_result.traces, base_result.metrics)
         _write_outputs(out, traces, metrics)
         if recording is not None:  # returns once recording.rrd is complete (renamed from .partial)
-            from orthosim.sims.loop import RunError
-            from orthosim.sims.recording_writer import RecordingError
+            from orthosim.sims.engine.loop import RunError
+            from orthosim.sims.output.recording_writer import RecordingError
 
             try:
                 recording.finish()
@@ -200,14 +200,14 @@ def run_metrics(traces: Traces, scenario: Scenario, *, stable: bool, baseline_tr
     The batched runner (`batch.run_batch`) and `orthosim tune` call this same function."""
     metrics = metrics_mod.compute(traces, scenario, stable=stable)
     if scenario.has_wearer:
-        from orthosim.sims import tremor_metrics
+        from orthosim.sims.output import tremor_metrics
 
         if baseline_source == "self":
             baseline_traces = traces
         try:
             metrics.update(tremor_metrics.compute(traces, scenario, baseline_traces))
         except ValueError as exc:
-            from orthosim.sims.scenario import ScenarioError
+            from orthosim.sims.input.scenario import ScenarioError
 
             raise ScenarioError("baseline", message=f"baseline {baseline_source}: {exc}") from None
         metrics["baseline"] = baseline_source
@@ -226,7 +226,7 @@ def simulation_traces(sim) -> Traces:
     traces = from_simulation(sim)
     if getattr(sim, "wearer", None) is None:
         return traces
-    from orthosim.sims.loop import wearer_columns
+    from orthosim.sims.engine.loop import wearer_columns
 
     cols = dict(traces.columns)
     cols.update(wearer_columns(sim))
@@ -260,7 +260,7 @@ def _baseline(scenario: Scenario, baseline, out_dir, progress):
     path = Path(text).expanduser()
     csv = path / "traces.csv" if path.is_dir() else path
     if not csv.is_file():
-        from orthosim.sims.scenario import ScenarioError
+        from orthosim.sims.input.scenario import ScenarioError
 
         raise ScenarioError("baseline", text, '"auto", "none" or a run folder containing traces.csv')
     return Traces.read_csv(csv), str(path), None

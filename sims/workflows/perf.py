@@ -42,7 +42,7 @@ PLUGIN_REPEATS = 40
 
 def bench_model_path() -> Path:
     """The built-in bench MJCF, found as scenarios find it (the wheel ships models/ as orthosim/models)."""
-    from orthosim.sims.scenario import BUILTIN_MODELS, MODEL_DIR
+    from orthosim.sims.input.scenario import BUILTIN_MODELS, MODEL_DIR
 
     return MODEL_DIR / BUILTIN_MODELS["bench"]
 
@@ -123,7 +123,7 @@ def bare_physics(scenario, n_ticks: int) -> tuple[float, float, int]:
     mj_step(nstep=all) call and as one mj_step(nstep=N) call per tick; and N."""
     import mujoco
 
-    from orthosim.sims import loop
+    from orthosim.sims.engine import loop
 
     model = loop.build_model(scenario)
     nstep = loop.steps_per_tick(model, scenario.control_rate_hz)
@@ -152,8 +152,8 @@ def closed_loop(duration_s: float = 20.0, scenario_name: str = "paper-fig4",
     warm-up run (numba's cache, first-touch memory), `repeats` runs alternate with the bare-physics
     measurements and the fastest of each is reported (this machine is shared: its speed varies by tens
     of percent from minute to minute); `walls_s` lists every run."""
-    from orthosim.sims.api import run_scenario
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.engine.api import run_scenario
+    from orthosim.sims.input.scenario import load_scenario
 
     scenario = load_scenario(scenario_name).with_duration(duration_s)
     run_scenario(scenario.with_duration(min(duration_s, 0.5)), rrd=False)
@@ -190,7 +190,7 @@ RECORDING_TARGET_S = 10.0  # the run length the < 10 % overhead target is stated
 
 def sampler_cost(sampler, model, data, n_ticks: int) -> float:
     """Wall time of `maybe_record` replayed n_ticks times on one MjData (the loop's per-call work)."""
-    from orthosim.sims import recording as R
+    from orthosim.sims.output import recording as R
 
     replay = R.PoseSampler(model, sampler.display_rate_hz, sampler.display_rate_hz * sampler.every,
                            tendon=sampler.tendon_name)
@@ -223,10 +223,10 @@ def recording_overhead(duration_s: float = 10.0, repeats: int = RECORDING_REPEAT
     fastest rrd=True run (`recording_writer.ChildRecording`) give the breakdown."""
     import mujoco
 
-    from orthosim.sims import loop
-    from orthosim.sims import recording as R
-    from orthosim.sims import recording_writer as RW
-    from orthosim.sims.api import run_scenario
+    from orthosim.sims.engine import loop
+    from orthosim.sims.output import recording as R
+    from orthosim.sims.output import recording_writer as RW
+    from orthosim.sims.engine.api import run_scenario
 
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1 (got {repeats!r})")
@@ -303,8 +303,8 @@ BATCH_SIZES = (16, 64, 256)
 
 def physics_only(model, batch_size: int, n_ticks: int, nstep: int, nthread: int) -> float:
     """Wall time of n_ticks ticks of constant commands (apply + advance) on one plant."""
-    from orthosim.sims.batch import BatchForearmPlant
-    from orthosim.sims.loop import ForearmPlant
+    from orthosim.sims.engine.batch import BatchForearmPlant
+    from orthosim.sims.engine.loop import ForearmPlant
 
     if batch_size == 1:
         plant = ForearmPlant(model)
@@ -324,8 +324,8 @@ def physics_only(model, batch_size: int, n_ticks: int, nstep: int, nthread: int)
 
 def batch_setup(duration_s: float, timestep_s: float | None = None):
     """The tremor-severe scenario of the batch benchmark, its model, steps per tick, ticks and sim s per run."""
-    from orthosim.sims.loop import build_model, steps_per_tick, tick_times
-    from orthosim.sims.scenario import load_scenario
+    from orthosim.sims.engine.loop import build_model, steps_per_tick, tick_times
+    from orthosim.sims.input.scenario import load_scenario
 
     # one model serves every member: the ideal world (the realistic one draws a model per seed)
     overrides = ["world=ideal", f"duration_s={duration_s}", f"metrics.lock_on_s={min(2.0, duration_s / 2)}"]
@@ -349,7 +349,7 @@ def _cached_setup(duration_s: float, timestep_s: float | None):
 def simulate_seeds(duration_s: float, timestep_s: float | None, seeds: tuple[int, ...]) -> int:
     """One batch of the benchmark's scenario with these seeds on one thread (a worker process's share);
     returns how many members went unstable."""
-    from orthosim.sims.batch import simulate_batch
+    from orthosim.sims.engine.batch import simulate_batch
 
     base, model, *_ = _cached_setup(duration_s, timestep_s)
     sims = simulate_batch([dataclasses.replace(base, seed=s) for s in seeds], nthread=1, model=model)
@@ -378,9 +378,9 @@ def batch_throughput(duration_s: float = 1.0, sizes=BATCH_SIZES, timestep_s: flo
     started and warmed before timing, as they stay up for a whole search), each simulating its B / workers
     members as one batch on one thread. Each figure is the fastest of `repeats` measurements, the three
     alternating (the machine is shared; its speed varies by tens of percent between minutes)."""
-    from orthosim.sims.batch import simulate_batch
-    from orthosim.sims.loop import simulate
-    from orthosim.sims.parallel import process_pool
+    from orthosim.sims.engine.batch import simulate_batch
+    from orthosim.sims.engine.loop import simulate
+    from orthosim.sims.workflows.parallel import process_pool
 
     base, model, nstep, n_ticks, sim_s = setup or batch_setup(duration_s, timestep_s)
     simulate(base.with_duration(min(duration_s, 0.5)))  # compile/warm the kernels
@@ -540,7 +540,7 @@ def format_table(report: dict) -> str:
 
 def write_json(report: dict, path: Path) -> Path:
     """The bench report as JSON, whole or not at all."""
-    from orthosim.sims.traces import atomic_write_text
+    from orthosim.sims.output.traces import atomic_write_text
 
     return atomic_write_text(path, json.dumps(report, indent=2) + "\n")
 

@@ -53,8 +53,8 @@ def log_tremor_motion(rec, traces: Mapping[str, np.ndarray], baseline: Mapping[s
     """The run's and the baseline's tremor motion, each on its own time column (see the module doc)."""
     import rerun as rr
 
-    from orthosim.sims.recording import time_column
-    from orthosim.sims.tremor_metrics import tremor_motion
+    from orthosim.sims.output.recording import time_column
+    from orthosim.sims.output.tremor_metrics import tremor_motion
 
     for name, cols, color, label in (("without_orthosis", baseline, _BASE, "without the orthosis"),
                                      ("with_orthosis", traces, _RUN, "with the orthosis")):
@@ -83,7 +83,7 @@ def bars_db(psd_rad2_hz: np.ndarray) -> np.ndarray:
 def spectrum_plot(traces, baseline, metrics: Mapping[str, Any]) -> SpectrumPlot:
     """The spectra of the run and its baseline over t ≥ metrics["lock_on_s"] (`tremor_metrics.psd`)
     and the metrics' bands (`tremor_band_fundamental_hz`, `tremor_band_harmonic2_hz`, where present)."""
-    from orthosim.sims.tremor_metrics import psd, tremor_motion
+    from orthosim.sims.output.tremor_metrics import psd, tremor_motion
 
     spectra = []
     for cols in (traces, baseline):

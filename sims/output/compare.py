@@ -36,13 +36,13 @@ class CompareError(ValueError):
 class Run:
     folder: Path
     label: str
-    traces: Any  # sims.traces.Traces
+    traces: Any  # sims.output.traces.Traces
     metrics: dict[str, Any]
 
 
 def load_runs(folders: Sequence[str | Path]) -> list[Run]:
     """The runs in `folders`, checked to be comparable (see the module doc)."""
-    from orthosim.sims.traces import Traces
+    from orthosim.sims.output.traces import Traces
 
     if len(folders) < 2:
         raise CompareError("give at least two run folders")
@@ -167,8 +167,8 @@ def write_comparison(path: str | Path, runs: Sequence[Run]) -> Path:
     import rerun as rr
     import rerun.blueprint as rrb
 
-    from orthosim.sims import recording as R
-    from orthosim.sims import recording_answer as A
+    from orthosim.sims.output import recording as R
+    from orthosim.sims.output import recording_answer as A
 
     panels = []  # (entity, title), in PANELS order, those any run has
     for p in R.PANELS:
@@ -202,7 +202,7 @@ def write_comparison(path: str | Path, runs: Sequence[Run]) -> Path:
                 values = np.column_stack([np.asarray(cols[c], dtype=np.float64) for c, _ in members])
                 rec.send_columns(f"{entity}/{part}", indexes=[times], columns=rr.Scalars.columns(scalars=values))
             if A.has_tremor_motion(cols):
-                from orthosim.sims.tremor_metrics import tremor_motion
+                from orthosim.sims.output.tremor_metrics import tremor_motion
 
                 rec.log(f"{A.TREMOR_MOTION}/{part}", rr.SeriesLines(names=[run.label], colors=[color]), static=True)
                 rec.send_columns(f"{A.TREMOR_MOTION}/{part}", indexes=[times],

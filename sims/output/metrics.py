@@ -13,10 +13,10 @@ after t = 0), and `metrics.json`.
 - `clipped_fraction`: ticks whose (Fd, Kd) request was outside the reachable pressures.
 - `air_mean_slpm` (standard litres per minute at 20 °C, 1 atm: ρ = 101325/(287·293.15) kg/m³) and
   `air_total_g`: net air drawn from the supply over the window; `peak_force_n`: max |F| in the window.
-- tremor runs (models with a wearer) add the metrics of `sims/tremor_metrics.py` (reductions in dB
+- tremor runs (models with a wearer) add the metrics of `sims/output/tremor_metrics.py` (reductions in dB
   against the orthosis-off baseline, resistance to voluntary motion, voluntary tracking error, the
   estimator's lock-on time and lag); `run_scenario` adds them and re-evaluates the checks.
-- `checks`: the scenario's `[checks]` (`metric = "OP NUMBER"`, sims/thresholds.py), one entry per bound
+- `checks`: the scenario's `[checks]` (`metric = "OP NUMBER"`, sims/input/thresholds.py), one entry per bound
   (named by the metric, `<metric>[<op> <number>]` for a metric with several) with `metric`, `threshold`
   (as written), `op`, `limit`, `value` and `passed`; `passed`: the run was stable and every bound held.
 """
@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from orthosim.sims import thresholds
-from orthosim.sims.reference import N_PER_MM, force_steps
-from orthosim.sims.traces import Traces, atomic_write_text
+from orthosim.sims.input import thresholds
+from orthosim.sims.input.reference import N_PER_MM, force_steps
+from orthosim.sims.output.traces import Traces, atomic_write_text
 
 STANDARD_AIR_DENSITY_KG_M3 = 101325.0 / (287.0 * 293.15)  # 20 °C, 1 atm
 MINUS_3DB = 10 ** (-3 / 20)
@@ -42,7 +42,7 @@ CHECKABLE_METRICS = (
     "force_rms_error_n", "force_rms_error_pct", "force_amplitude_ratio", "force_phase_lag_deg",
     "stiffness_rms_error_n_per_mm", "stiffness_amplitude_ratio", "stiffness_phase_lag_deg",
     "clipped_fraction", "air_mean_slpm", "air_total_g", "peak_force_n", "force_bandwidth_3db_hz",
-    # tremor runs (models with a wearer; sims/tremor_metrics.py)
+    # tremor runs (models with a wearer; sims/output/tremor_metrics.py)
     "tremor_reduction_fundamental_db", "tremor_reduction_harmonic2_db", "tremor_reduction_band_db",
     "tremor_amplitude_deg", "resistance_n_rms", "voluntary_error_deg", "voluntary_error_pct",
     "voluntary_error_change_pct", "estimator_lock_on_s", "estimator_lag_ms", "estimator_error_pct",

@@ -1,7 +1,7 @@
 """Recordings of the workflows' results, for `orthosim view`: the force-tracking Bode plot, the Monte
 Carlo distributions and the check suite's summary. Each is made from the workflow's own output (a
 metrics dict with `bode`, runs.csv rows with summary.json, check.json) and written atomically
-(`recording.recording_file`); `sims/pictures_png.py` draws the same pictures as PNG files.
+(`recording.recording_file`); `sims/output/pictures_png.py` draws the same pictures as PNG files.
 
 - Bode (`write_bode`, ``bode.rrd``): two 2D plots, amplitude (dB) and phase lag (°) against
   frequency on a log axis, one labelled point per measured step, with grid lines, the −3 dB line and
@@ -60,7 +60,7 @@ def write_bode(path: str | Path, metrics: Mapping[str, Any]) -> Path:
     import rerun as rr
     import rerun.blueprint as rrb
 
-    from orthosim.sims.recording import recording_file
+    from orthosim.sims.output.recording import recording_file
 
     rows = [r for r in metrics.get("bode") or [] if r.get("amplitude_db") is not None]
     if not rows:
@@ -142,7 +142,7 @@ def write_distributions(path: str | Path, rows: Sequence[Mapping[str, Any]], sum
     import rerun as rr
     import rerun.blueprint as rrb
 
-    from orthosim.sims.recording import recording_file
+    from orthosim.sims.output.recording import recording_file
 
     values = montecarlo_metrics(rows, summary)
     stats = summary.get("metrics", {})
@@ -188,7 +188,7 @@ def write_check_summary(path: str | Path, summary: Mapping[str, Any]) -> Path:
     import rerun as rr
     import rerun.blueprint as rrb
 
-    from orthosim.sims.recording import recording_file
+    from orthosim.sims.output.recording import recording_file
 
     cases = summary.get("cases", [])
     held = np.array([sum(bool(t["passed"]) for t in c.get("tests", [])) for c in cases], dtype=float)

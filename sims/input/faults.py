@@ -85,7 +85,7 @@ class Fault:
 
 def parse_faults(data: Any, duration_s: float, key: str = "faults") -> tuple[Fault, ...]:
     """Validate the `[[faults]]` array of tables; raises `ScenarioError` naming the key."""
-    from orthosim.sims.toml_table import ScenarioError, Table
+    from orthosim.sims.input.toml_table import ScenarioError, Table
 
     if not isinstance(data, list):
         raise ScenarioError(key, data, "an array of tables [[faults]]")
@@ -163,7 +163,7 @@ class FaultSchedule:
         self.last_meas = None
         plant_faults = [i for i, f in enumerate(self.faults) if f.kind in ("supply_drop", "vented")]
         if plant_faults and not hasattr(plant, "set_fault_inputs"):
-            from orthosim.sims.loop import RunError
+            from orthosim.sims.engine.loop import RunError
 
             raise RunError("supply_drop / vented faults need a plant with fault inputs (plant.set_fault_inputs)")
         self._inputs = self._input_changes(plant_faults, plant.batch_size)
@@ -294,7 +294,7 @@ def fault_metrics(traces, scenario, baseline=None) -> list[dict[str, Any]]:
     saturated = (np.abs(ua) >= 0.999) | (np.abs(ub) >= 0.999)
     tremor = base_tremor = None
     if scenario.has_wearer and "voluntary_target_rad" in traces:
-        from orthosim.sims import tremor_metrics as tm
+        from orthosim.sims.output import tremor_metrics as tm
 
         import scipy.signal as sps
 

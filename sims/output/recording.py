@@ -14,7 +14,7 @@ A recording holds, on one timeline `time` (a duration, integer nanoseconds, = th
 
 The loop gives (a) the traces table (one row per control tick), (b) body poses sampled at the display
 rate by a `PoseSampler`, (c) the MjModel; `write_recording` writes the file from them after the run.
-`orthosim run` calls it in a writer process started with the run (`sims/recording_writer.py`), so that
+`orthosim run` calls it in a writer process started with the run (`sims/output/recording_writer.py`), so that
 importing rerun and writing overlap the simulation; tests and batches call it in-process. The file is
 written to ``<name>.partial`` beside the target and renamed only after the footer is on disk, so a
 crashed or interrupted run never leaves a file with the final name (see `write_recording`).
@@ -611,7 +611,7 @@ def joint_unit_of(model: mujoco.MjModel) -> str:
 def _columns(traces: Any) -> dict[str, np.ndarray]:
     if isinstance(traces, Mapping):
         return {k: np.asarray(v) for k, v in traces.items()}
-    if hasattr(traces, "columns") and isinstance(traces.columns, Mapping):  # sims.traces.Traces
+    if hasattr(traces, "columns") and isinstance(traces.columns, Mapping):  # sims.output.traces.Traces
         return {k: np.asarray(v) for k, v in traces.columns.items()}
     raise TypeError(f"traces must be a mapping of column name → array (got {type(traces).__name__})")
 
@@ -694,7 +694,7 @@ def default_blueprint(panels: list[str] | None = None, *, joint_unit: str = "rad
     without the orthosis, the tremor torque beside it, and the spectrum."""
     import rerun.blueprint as rrb
 
-    from orthosim.sims import recording_answer as A
+    from orthosim.sims.output import recording_answer as A
 
     keys = [p.key for p in PANELS] if panels is None else list(panels)
     views = {p.key: rrb.TimeSeriesView(origin=f"{SIGNALS}/{p.key}", name=p.title.format(joint_unit=joint_unit),
@@ -762,7 +762,7 @@ def write_recording(path: str | Path, model: mujoco.MjModel, traces: Any, poses:
                     spectrum: Any = None) -> Path:
     """Write the run's recording to `path` (e.g. ``DIR/recording.rrd``) and return the path.
 
-    model: the MjModel that ran. traces: mapping column → (T,) array (or `sims.traces.Traces`), with
+    model: the MjModel that ran. traces: mapping column → (T,) array (or `sims.output.traces.Traces`), with
     `time_s`; columns the panels know become series (missing ones produce no series). poses: a `Poses`,
     the `PoseSampler` itself, a mapping of `Poses` fields, or None (the model at qpos0, one frame at the
     first trace time). tendon: with poses=None, the spatial tendon drawn as the line of action; with a
@@ -780,12 +780,12 @@ def write_recording(path: str | Path, model: mujoco.MjModel, traces: Any, poses:
     run's metrics dict (as in metrics.json), a callable returning it (called once the scene and signals
     are logged: the writer process gets the metrics after the data), or None. With metrics, the
     recording gets the summary panel; with a baseline too, the tremor motion with and without the
-    orthosis and its spectrum (`sims/recording_answer.py`). spectrum: the `SpectrumPlot` (or a callable
+    orthosis and its spectrum (`sims/output/recording_answer.py`). spectrum: the `SpectrumPlot` (or a callable
     returning it) if already computed — the writer process gets it from the run's process, which has
     scipy loaded — else it is computed here (`recording_answer.spectrum_plot`).
 
     This is the one implementation of the file's content: `orthosim run` calls it in the writer
-    process (`sims/recording_writer.py`), tests and batch recordings in-process."""
+    process (`sims/output/recording_writer.py`), tests and batch recordings in-process."""
     import rerun as rr
 
     t = time.perf_counter()
@@ -802,7 +802,7 @@ def write_recording(path: str | Path, model: mujoco.MjModel, traces: Any, poses:
     if poses.xpos.shape[1:] != (model.nbody, 3) or poses.xquat.shape[1:] != (model.nbody, 4):
         raise ValueError(f"poses: expected xpos (F, {model.nbody}, 3) and xquat (F, {model.nbody}, 4), "
                          f"got {poses.xpos.shape} and {poses.xquat.shape}")
-    from orthosim.sims import recording_answer as A
+    from orthosim.sims.output import recording_answer as A
 
     unit = joint_unit or joint_unit_of(model)
     panels = [p.key for p in PANELS if any(s.column in cols for _, s in p.series)]

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from orthosim.control.types import Reference
-from orthosim.sims.scenario import ForceReference, LoadMotion, Scenario, StiffnessReference
+from orthosim.sims.input.scenario import ForceReference, LoadMotion, Scenario, StiffnessReference
 
 N_PER_MM = 1000.0  # N/m per N/mm
 

@@ -1,0 +1,1 @@
+"""Many runs: `orthosim check`, `tune`, `montecarlo`, `bench`, and their worker processes."""
