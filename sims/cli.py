@@ -270,6 +270,10 @@ def main(argv: list[str] | None = None) -> int:
         words = [a for a in (sys.argv[1:] if program else argv) if not a.startswith("-")]
         print(f"orthosim{' ' + words[0] if words else ''}: error: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (`orthosim list | head`): stop quietly
+        if program:  # and let Python's final flush of stdout write nowhere
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, as a program killed by it
     finally:
         if program:
             interrupt.ending = True

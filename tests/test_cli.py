@@ -21,6 +21,18 @@ def orthosim(*args, cwd=None, timeout=120):
                           text=True, cwd=cwd, env=env, timeout=timeout)
 
 
+def test_a_reader_that_went_away_ends_the_command_quietly():
+    """`orthosim list | head -1`: stdout's reader closes the pipe; the command stops with 141 (128 +
+    SIGPIPE) and no traceback. Here the pipe has no reader before the command writes."""
+    read_end, write_end = os.pipe()
+    p = subprocess.Popen([sys.executable, "-m", "orthosim.sims.cli", "list"], stdout=write_end,
+                         stderr=subprocess.PIPE, text=True)
+    os.close(write_end)
+    os.close(read_end)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 141 and "Traceback" not in err and "BrokenPipe" not in err, err
+
+
 def test_list_prints_every_builtin_with_its_description():
     r = orthosim("list")
     assert r.returncode == 0, r.stderr
