@@ -27,7 +27,8 @@ from typing import Any
 from orthosim.actuator import PLANT_KEYS
 from orthosim.sims.input import thresholds
 from orthosim.sims.input.thresholds import Threshold
-from orthosim.sims.input.toml_table import ScenarioError, Table, convert, read_toml, require, show
+from orthosim.sims.input.toml_table import (ScenarioError, Table, builtin_stems, convert, read_toml, require,
+                                             resolve_file, show)
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 #: Built-in models by name; a scenario's `model` may also be a path to an MJCF file.
@@ -668,19 +669,12 @@ def _wearer(top: Table, orthosis: Table) -> dict[str, Any]:
 
 def builtin_names() -> list[str]:
     """Names of the built-in scenarios (files in sims/scenarios/)."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    return builtin_stems(SCENARIO_DIR)
 
 
 def resolve(name_or_path: str | Path) -> Path:
     """The TOML file of a built-in name or a path."""
-    text = str(name_or_path)
-    if text in builtin_names():
-        return SCENARIO_DIR / f"{text}.toml"
-    path = Path(text).expanduser()
-    if path.is_file():
-        return path
-    raise ScenarioError("scenario", text, "a built-in scenario (" + ", ".join(builtin_names())
-                        + ") or the path of an existing .toml file")
+    return resolve_file(str(name_or_path), SCENARIO_DIR, "scenario")
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

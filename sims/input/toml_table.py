@@ -63,6 +63,25 @@ def show(value: Any) -> str:
     return repr(value)
 
 
+def builtin_stems(folder: Path) -> list[str]:
+    """Names of the built-in files in `folder`: the stems of its .toml files, sorted."""
+    return sorted(p.stem for p in folder.glob("*.toml"))
+
+
+def resolve_file(text: str, folder: Path, what: str, error: type[ScenarioError] = ScenarioError,
+                 key: str | None = None) -> Path:
+    """The TOML file of a built-in name in `folder` or of a path, else `error` naming `key` (default
+    `what`): "a built-in <what> (…) or the path of an existing .toml file"."""
+    names = builtin_stems(folder)
+    if text in names:
+        return folder / f"{text}.toml"
+    path = Path(text).expanduser()
+    if path.is_file():
+        return path
+    raise error(what if key is None else key, text,
+                f"a built-in {what} (" + ", ".join(names) + ") or the path of an existing .toml file")
+
+
 def read_toml(path: Path, key: str = "scenario") -> dict[str, Any]:
     """The parsed file; errors name `key`, what the file was given as (e.g. "scenario", "SUITE")."""
     try:

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any, IO
 from orthosim.sims.input import thresholds as thresholds_mod
 from orthosim.sims.workflows.parallel import run_ordered
 from orthosim.sims.input.thresholds import Threshold, fmt_value
-from orthosim.sims.input.toml_table import ScenarioError, Table, read_toml, require
+from orthosim.sims.input.toml_table import ScenarioError, Table, builtin_stems, read_toml, require, resolve_file
 
 if TYPE_CHECKING:  # the parser is built in sims/cli.py
     import argparse
@@ -89,18 +89,12 @@ class Suite:
 
 def builtin_suites() -> list[str]:
     """Names of the built-in suites (files in sims/suites/)."""
-    return sorted(p.stem for p in SUITE_DIR.glob("*.toml"))
+    return builtin_stems(SUITE_DIR)
 
 
 def resolve_suite(name_or_path: str | Path | None) -> Path:
     text = DEFAULT_SUITE if name_or_path is None else str(name_or_path)
-    if text in builtin_suites():
-        return SUITE_DIR / f"{text}.toml"
-    path = Path(text).expanduser()
-    if path.is_file():
-        return path
-    raise SuiteError("SUITE", text, "a built-in suite (" + ", ".join(builtin_suites())
-                     + ") or the path of an existing suite .toml file")
+    return resolve_file(text, SUITE_DIR, "suite", SuiteError, "SUITE")
 
 
 def load_suite(name_or_path: str | Path | None = None) -> Suite:
