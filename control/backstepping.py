@@ -410,8 +410,8 @@ class BacksteppingController(SlidingPressureController):
         clipped = np.empty(b, dtype=bool)
         diag = np.empty((len(DIAGNOSTICS), b, 2))
         z = self.observer.z = as_batch(self.observer.z, (b, 2), "observer.z")
-        _STEP_KERNELS[self.predict_ticks > 0](self._model_constants, self.desired.constants, self._gains, self._predictor_constants,
-                     *step_inputs(b, measurement, reference), self.integral, z, self._pending, self._z_now,
-                     u, pd, clipped, diag)
+        _STEP_KERNELS[self.predict_ticks > 0](self._model_constants, self.desired.constants, self._gains,
+                                              self._predictor_constants, *step_inputs(b, measurement, reference),
+                                              self.integral, z, self._pending, self._z_now, u, pd, clipped, diag)
         self._diag = diag
         return ControlOutput(valve_command=u, pressure_desired_pa=pd, clipped=clipped)

@@ -556,9 +556,10 @@ class TorqueCanceller:
         ident = self.identifier
         probe = self._zero if ident is None else ident.probe_force(self._time_s, f)
         probe = _k.as_batch(probe, (self.batch_size,), "probe")
-        # cancellation on an identified wrist only: a loop closed on the prior, which can be far from the
-        # wearer, can run away and spoils the next probe window
-        cancel = self._cancel_always if ident is None else ident.accepted & ~ident.too_soft
+        # cancellation on an identified wrist only (a member whose probe saw a cuff on soft tissue is never
+        # accepted): a loop closed on the prior, which can be far from the wearer, can run away and spoils
+        # the next probe window
+        cancel = self._cancel_always if ident is None else ident.accepted
         if self.interface[:, 0].any():  # not through an interface too soft to cancel through (docs/tremor.md)
             cancel = cancel & (self.interface_ratio(f) <= self.options.max_interface_ratio)
         cancel = cancel & np.isnan(self.stopped_s)
