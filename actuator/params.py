@@ -210,6 +210,9 @@ _PLANT_RANGES = {
 }
 assert set(_PLANT_RANGES) == set(PLANT_KEYS)
 
+#: The plugin's `line_diameter` where a config leaves it out (m, inner: the 4 mm bore of docs/pneumatic.md).
+DEFAULT_LINE_DIAMETER_M = 4e-3
+
 #: Segments of a line a spec gets when `write_plant_keys` gives it one (docs/pneumatic.md, "Pneumatic
 #: lines": 24 keep the lumped chain's delay within 5 % of L/c).
 DEFAULT_LINE_SEGMENTS = 24

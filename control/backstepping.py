@@ -18,6 +18,9 @@ every deviation from the paper; the short form:
 * β̇ (eq. 32) is the exact time derivative of eq. 23, with Ṗ taken from the controller's model
   (the pressure rate it predicts for the estimated spool), not from differentiating the noisy sensor.
 * ẑ is the spool observer's estimate (`SpoolObserver`, eq. 12 exact under ZOH).
+* Behind a pneumatic line (options `line_length_m`, `line_diameter_m`: the controller's nominal line)
+  every V of eq. 18–33 and of the predictor is the chamber's with the line's volume, V + α·V_l/γ
+  (control/line.py); V̇ and V̈ stay the chamber's. With no line (length 0) the law is the paper's.
 * With `predict_ticks` = D > 0 (a transport delay of D ticks), every step above runs on the state
   predicted D ticks ahead (control/predictor.py): pressures, piston and reference at t_k + D·dt, where
   the command will act; ẑ already is the spool then (the observer integrates each command as sent).
@@ -34,10 +37,13 @@ import numpy as np
 from orthosim.actuator import PneumaticParams, Thermo, flow_function, valve_area, valve_area_derivative
 from orthosim.actuator import kernels as _k
 from orthosim.actuator.model import kernel_constants
+from orthosim.actuator.params import DEFAULT_LINE_DIAMETER_M
 from orthosim.control import desired as _desired
+from orthosim.control import line as _line
 from orthosim.control import observer as _observer
 from orthosim.control import predictor as _predictor
 from orthosim.control.desired import DesiredPressureMap, desired_one
+from orthosim.control.line import effective_volume, line_volume_per_gamma
 from orthosim.control.options import check_option_fields
 from orthosim.control.observer import SpoolObserver, spool_update
 from orthosim.control.predictor import MAX_PREDICT_TICKS, ahead, flow_slope_bound, predicted_pressure
@@ -69,16 +75,27 @@ class BacksteppingOptions:
     #: ticks ahead the command is computed for (the delay predictor, control/predictor.py); None: the
     #: scenario's `controller.delay_ticks` (0 outside a scenario); 0: no prediction
     predict_ticks: int | None = None
+    #: the pneumatic line between each valve and its chamber as the controller knows it (control/line.py);
+    #: in a scenario the `[plant]` line unless given. Length 0: no line
+    line_length_m: float = 0.0
+    line_diameter_m: float = DEFAULT_LINE_DIAMETER_M  # inner diameter, m
 
     def __post_init__(self) -> None:
         check_option_fields(
             "controller", self,
-            nonnegative=("lambda_1_s", "eta_1_pa_s", "eta_2_m2_s", "cross_weight_m4_pa2", "pressure_margin_pa"),
+            nonnegative=("lambda_1_s", "eta_1_pa_s", "eta_2_m2_s", "cross_weight_m4_pa2", "pressure_margin_pa",
+                         "line_length_m"),
             positive=("phi_1_pa", "phi_2_m2", "area_slope_floor_m2", "mu_floor_fraction", "integral_limit_pa",
-                      "alpha_in", "alpha_out", "alpha_volume"),
+                      "alpha_in", "alpha_out", "alpha_volume", "line_diameter_m"),
             integers=(() if self.predict_ticks is None else (("predict_ticks", 0, MAX_PREDICT_TICKS),)))
         if self.mu_floor_fraction >= 1:
             raise ValueError(f"mu_floor_fraction = {self.mu_floor_fraction!r}: expected a value in (0, 1)")
+        if self.line_length_m > 100:  # the plant's line ranges (docs/pneumatic.md)
+            raise ValueError(f"controller option 'line_length_m' = {self.line_length_m!r}: expected a value in "
+                             "[0, 100] (m; 0 = no line)")
+        if self.line_diameter_m > 0.1:
+            raise ValueError(f"controller option 'line_diameter_m' = {self.line_diameter_m!r}: expected a value "
+                             "in (0, 0.1] (m, inner)")
 
     @property
     def thermo(self) -> Thermo:
@@ -254,7 +271,7 @@ def _make_step_kernel(digest: str, predict: bool):
         lam, eta_1, phi_1, eta_2, phi_2, w_cross = g[0], g[1], g[2], g[3], g[4], g[5]
         slope_floor, mu_frac, lim, dt, tau, area_max = g[6], g[7], g[8], g[9], g[10], g[11]
         sonic, decay, alpha_in, alpha_out, alpha_volume = g[12], g[13], g[14], g[15], g[16]
-        z_steep, end_floor, flow_slope = g[17], g[18], g[19]
+        z_steep, end_floor, flow_slope, line_vg = g[17], g[18], g[19], g[20]
         npred = pending.shape[1]
         span = npred * dt
         for b in range(p.shape[0]):
@@ -273,29 +290,34 @@ def _make_step_kernel(digest: str, predict: bool):
             ddva, ddvb = _k.chamber_volume_rates(cyl, xb, xdd[b])  # V̈ = ±A·ẍ (same end-stop rule)
             for c in range(2):
                 if c == 0:
-                    vol, vol_d, vol_dd, p_des, p_des_rate, p_des_accel = va, dva, ddva, pad, rad, acd
+                    vol_c, vol_d, vol_dd, p_des, p_des_rate, p_des_accel = va, dva, ddva, pad, rad, acd
                 else:
-                    vol, vol_d, vol_dd, p_des, p_des_rate, p_des_accel = vb, dvb, ddvb, pbd, rbd, bcd
+                    vol_c, vol_d, vol_dd, p_des, p_des_rate, p_des_accel = vb, dvb, ddvb, pbd, rbd, bcd
                 pc = p[b, c]
                 if predict:  # eq. 1, 12–15 over the pending commands
                     pc = predicted_pressure(pm, c, pc, z_now[b, c], pending[b, :, c], decay, tau, dt,
-                                            x[b], xd[b], xdd[b], flow_slope)
+                                            x[b], xd[b], xdd[b], flow_slope, line_vg)
                 pd[b, c] = p_des
                 # step 1: e1, s1 (eq. 21), requested rate and virtual area (eq. 23)
                 e1 = pc - p_des  # eq. 21
                 integ = np.minimum(np.maximum(integral[b, c] + e1 * dt, -lim), lim)
                 integral[b, c] = integ
                 s1 = e1 + lam * integ  # eq. 21
-                w = requested_rate(p_des_rate, e1, s1, pc, vol, vol_d, lam, eta_1, phi_1, alpha_volume)
-                mu, dmu_dp, mu_floored = flow_branch_one(supply, flow, sonic, pc, w, mu_frac)
+                # the chamber's volume with the line's (control/line.py): the filling branch's decides w's sign
+                vol_fill = effective_volume(vol_c, alpha_in, line_vg)
+                w = requested_rate(p_des_rate, e1, s1, pc, vol_fill, vol_d, lam, eta_1, phi_1, alpha_volume)
                 alpha = alpha_in if w >= 0.0 else alpha_out
+                vol = effective_volume(vol_c, alpha, line_vg)
+                if vol != vol_fill:
+                    w = requested_rate(p_des_rate, e1, s1, pc, vol, vol_d, lam, eta_1, phi_1, alpha_volume)
+                mu, dmu_dp, mu_floored = flow_branch_one(supply, flow, sonic, pc, w, mu_frac)
                 beta = virtual_area(w, vol, mu, rt, alpha)  # eq. 23
                 beta_limited = np.abs(beta) > area_max
                 beta = np.minimum(np.maximum(beta, -area_max), area_max)
                 # model pressure rate at the estimated spool (eq. 18), for ė1, µ̇ and ẇ
                 zc = z[b, c]
                 mdot, _ = _k.valve_mass_flow(supply, coeffs, flow, pc, zc)  # eq. 13
-                p_rate = _k.pressure_rate(rt, thermo, pc, vol, vol_d, mdot)  # eq. 1, controller's α
+                p_rate = _line.pressure_rate(rt, thermo, pc, vol_c, vol_d, mdot, line_vg)  # eq. 1, controller's α
                 e1_rate = p_rate - p_des_rate
                 s1_rate = e1_rate + lam * e1
                 inside = np.abs(s1) < phi_1
@@ -307,8 +329,9 @@ def _make_step_kernel(digest: str, predict: bool):
                 # step 2: area error (eq. 25) and valve command (eq. 28)
                 e2 = area_error(_k.valve_area(coeffs, zc), beta)  # eq. 25
                 slope = floored_slope(_k.valve_area_derivative(coeffs, zc), zc, z_steep, slope_floor, end_floor)
-                uc = valve_command(zc, slope, beta_rate, e2, s1, mu, vol, rt, alpha, tau, eta_2, phi_2,
-                                   w_cross)  # eq. 28
+                # behind a line the inner loop's rate η2/φ2 is scaled by V/(V + α·V_l/γ) (control/line.py)
+                uc = valve_command(zc, slope, beta_rate, e2, s1, mu, vol, rt, alpha, tau, eta_2 * (vol_c / vol),
+                                   phi_2, w_cross)  # eq. 28
                 uc = np.minimum(np.maximum(uc, -1.0), 1.0)
                 u[b, c] = uc
                 z[b, c] = spool_update(zc, uc, decay)  # observer, eq. 12
@@ -328,7 +351,7 @@ def _make_step_kernel(digest: str, predict: bool):
     return backstepping_step
 
 
-_DIGEST = _k.sources_digest(_k, _desired, _observer, _predictor, sys.modules[__name__])
+_DIGEST = _k.sources_digest(_k, _desired, _line, _observer, _predictor, sys.modules[__name__])
 #: The tick kernels without and with the delay predictor (indexed by predict_ticks > 0).
 _STEP_KERNELS = (_make_step_kernel(_DIGEST, False), _make_step_kernel(_DIGEST, True))
 
@@ -381,7 +404,8 @@ class BacksteppingController(SlidingPressureController):
                                 o.cross_weight_m4_pa2, o.area_slope_floor_m2, o.mu_floor_fraction,
                                 self._integral_limit, dt_s, self.tau, self.area_max,
                                 _sonic_flux_per_pa(self.model), self.observer.decay, o.alpha_in, o.alpha_out,
-                                o.alpha_volume, z_steep, end_floor, flow_slope_bound(params)])
+                                o.alpha_volume, z_steep, end_floor, flow_slope_bound(params),
+                                line_volume_per_gamma(o.line_length_m, o.line_diameter_m, params.gas.gamma)])
         # the predictor's model: the plant's nominal α's, not the control law's (docs/control.md)
         self._predictor_constants = _k.constants_array(kernel_constants(params))
         self.reset(batch_size)

@@ -9,10 +9,11 @@ from the sample at t_k and the controller's own nominal model (docs/control.md, 
   z(t) = u_j + (z_j − u_j)·exp(−(t − t_j)/τv); z_k is the spool now (the commands already applied);
 * piston: the sensor's estimator is a constant-acceleration model, so over Δ = D·dt
   x̂(t_k + τ) = x + ẋ·τ + ½ẍ·τ², ẋ̂ = ẋ + ẍ·τ, ẍ̂ = ẍ; volumes and their rates by eq. 3;
-* chamber pressures: eq. 1 (Ṗ = (RT/V)·α·ṁ − α_v·P·V̇/V with the plant's nominal α's) with the valve
-  mass flow of eq. 13–15 at the spool and volumes above, integrated from the measured P_k by classical
-  RK4, `SUBSTEPS` sub-steps per tick or more where the chamber is stiff: |∂Ṗ/∂P| ≤ R·T·α·Av·µ′/V +
-  α_v·|V̇|/V, with µ′ the largest slope of eq. 14 in either pressure (at Pd/Pu → 1, in the regularised
+* chamber pressures: eq. 1 (Ṗ = (RT/V)·α·ṁ − α_v·P·V̇/V with the plant's nominal α's; behind a line the
+  chamber's volume V + α·V_l/γ, control/line.py) with the valve mass flow of eq. 13–15 at the spool and
+  volumes above, integrated from the measured P_k by classical RK4, `SUBSTEPS` sub-steps per tick or
+  more where the chamber is stiff: |∂Ṗ/∂P| ≤ R·T·α·Av·µ′/V + α_v·|V̇|/V (a line's volume only lowers
+  it), with µ′ the largest slope of eq. 14 in either pressure (at Pd/Pu → 1, in the regularised
   band), reaches 9/dt in a dead-volume-only chamber next to the supply with the valve open; the sub-step
   h keeps |∂Ṗ/∂P|·h ≤ `STABLE_STEP` = 2, inside RK4's real stability interval (2.78);
 * the reference: Fd, Kd extended by their rates, Fd(t_k + Δ) = Fd + Ḟd·Δ + ½F̈d·Δ² (likewise Kd).
@@ -28,6 +29,7 @@ import functools
 import numpy as np
 
 from orthosim.actuator import kernels as _k
+from orthosim.control import line as _line
 from orthosim.control.observer import spool_update
 
 #: RK4 sub-steps per predicted control tick (at least).
@@ -45,14 +47,15 @@ def ahead(value, rate, accel, span_s):
 
 
 @_k.jit
-def _chamber_rate(mc, chamber, p, z, x, xd):
-    """Ṗ of one chamber (eq. 1, 3, 13–15) at pressure p, spool z, piston position x and velocity xd."""
+def _chamber_rate(mc, chamber, p, z, x, xd, line_vg):
+    """Ṗ of one chamber (eq. 1, 3, 13–15) at pressure p, spool z, piston position x and velocity xd, behind
+    a line of V_l/γ = `line_vg` (0: none)."""
     cyl, coeffs, flow, supply, rt, thermo = _k.unpack_constants(mc)
     va, vb = _k.chamber_volumes(cyl, x)  # eq. 3
     dva, dvb = _k.chamber_volume_rates(cyl, x, xd)
     vol, vol_d = (va, dva) if chamber == 0 else (vb, dvb)
     mdot, _ = _k.valve_mass_flow(supply, coeffs, flow, p, z)  # eq. 13–15
-    return _k.pressure_rate(rt, thermo, p, vol, vol_d, mdot)  # eq. 1
+    return _line.pressure_rate(rt, thermo, p, vol, vol_d, mdot, line_vg)  # eq. 1
 
 
 @functools.lru_cache(maxsize=16)
@@ -77,19 +80,19 @@ def _substeps(mc, chamber, x0, x1, xd, area_m2, flow_slope, dt_s):
 
 
 @_k.jit
-def _rate_at(mc, chamber, p, u, z_j, tau_s, x, xd, xdd, t_j, t_in):
+def _rate_at(mc, chamber, p, u, z_j, tau_s, x, xd, xdd, t_j, t_in, line_vg):
     """Ṗ at time t_in into tick j (which starts t_j after now, spool z_j, held command u)."""
     z_t = u + (z_j - u) * np.exp(-t_in / tau_s)  # eq. 12, exact under ZOH
     x_t, xd_t = ahead(x, xd, xdd, t_j + t_in)
-    return _chamber_rate(mc, chamber, p, z_t, x_t, xd_t)
+    return _chamber_rate(mc, chamber, p, z_t, x_t, xd_t, line_vg)
 
 
 @_k.jit
-def predicted_pressure(mc, chamber, p, z_now, pending, decay, tau_s, dt_s, x, xd, xdd, flow_slope):
+def predicted_pressure(mc, chamber, p, z_now, pending, decay, tau_s, dt_s, x, xd, xdd, flow_slope, line_vg):
     """The chamber's pressure after the pending commands `pending` (1-D, oldest first, as the valve
     will get them) have acted for one tick each, from pressure `p` and spool `z_now` now, the piston
     on x + ẋ·t + ½ẍ·t² (RK4 on eq. 1 with eq. 12's exact spool path inside each tick). `flow_slope`:
-    `flow_slope_bound` of the model."""
+    `flow_slope_bound` of the model; `line_vg`: the line's V_l/γ (control/line.py; 0: none)."""
     coeffs = _k.unpack_constants(mc)[1]
     z = z_now
     for j in range(pending.shape[0]):
@@ -102,10 +105,10 @@ def predicted_pressure(mc, chamber, p, z_now, pending, decay, tau_s, dt_s, x, xd
         h = dt_s / n
         for s in range(n):
             t0 = s * h
-            k1 = _rate_at(mc, chamber, p, u, z, tau_s, x, xd, xdd, t_j, t0)
-            k2 = _rate_at(mc, chamber, p + 0.5 * h * k1, u, z, tau_s, x, xd, xdd, t_j, t0 + 0.5 * h)
-            k3 = _rate_at(mc, chamber, p + 0.5 * h * k2, u, z, tau_s, x, xd, xdd, t_j, t0 + 0.5 * h)
-            k4 = _rate_at(mc, chamber, p + h * k3, u, z, tau_s, x, xd, xdd, t_j, t0 + h)
+            k1 = _rate_at(mc, chamber, p, u, z, tau_s, x, xd, xdd, t_j, t0, line_vg)
+            k2 = _rate_at(mc, chamber, p + 0.5 * h * k1, u, z, tau_s, x, xd, xdd, t_j, t0 + 0.5 * h, line_vg)
+            k3 = _rate_at(mc, chamber, p + 0.5 * h * k2, u, z, tau_s, x, xd, xdd, t_j, t0 + 0.5 * h, line_vg)
+            k4 = _rate_at(mc, chamber, p + h * k3, u, z, tau_s, x, xd, xdd, t_j, t0 + h, line_vg)
             p = p + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)  # RK4
         z = spool_update(z, u, decay)  # eq. 12 at the tick's end
     return p

@@ -129,9 +129,9 @@ def test_controller_kernels_are_keyed_on_the_sources_they_inline():
     """numba's cache only watches the defining file; the kernels close over a digest of every file
     they inline so that an edit to any of them recompiles (docs/control.md §Speed)."""
     from orthosim.actuator import kernels
-    from orthosim.control import backstepping, baselines, desired, observer, predictor
+    from orthosim.control import backstepping, baselines, desired, line, observer, predictor
 
-    step = kernels.sources_digest(kernels, desired, observer, predictor, backstepping)
+    step = kernels.sources_digest(kernels, desired, line, observer, predictor, backstepping)
     want = {
         backstepping._STEP_KERNELS[0]: [step, False],
         backstepping._STEP_KERNELS[1]: [step, True],

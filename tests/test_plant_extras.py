@@ -1,6 +1,7 @@
 """`[plant]`'s plant-side keys (line_length, line_diameter, valve_leak_area, valve_hysteresis): the compiled
 model gets them exactly as an MJCF file that sets them (single runs and batches), the controller keeps the
-nominal model, and bad values are refused naming the key and the range."""
+nominal model (and takes `[plant]`'s line as its nominal line), and bad values are refused naming the key
+and the range."""
 
 from __future__ import annotations
 
@@ -39,7 +40,9 @@ def _mjcf_with_line(tmp_path, model: str) -> str:
 def test_a_line_from_the_scenario_is_the_line_of_an_mjcf_model(tmp_path):
     plain = load_scenario("paper-fig4", BENCH)
     line = load_scenario("paper-fig4", BENCH + LINE)
-    mjcf = load_scenario("paper-fig4", BENCH + [f"model={_mjcf_with_line(tmp_path, 'bench')}"])
+    # the controller's nominal line is [plant]'s; for a line in the model file it is told
+    mjcf = load_scenario("paper-fig4", BENCH + [f"model={_mjcf_with_line(tmp_path, 'bench')}",
+                                                "controller.line_length_m=0.3", "controller.line_diameter_m=0.004"])
     model = build_model(line)
     assert list(model.actuator_actnum[:2]) == [3 + 2 * DEFAULT_LINE_SEGMENTS] * 2
     runs = {name: simulate(s) for name, s in (("plain", plain), ("line", line), ("mjcf", mjcf))}

@@ -42,7 +42,7 @@ def test_the_predicted_pressure_is_the_models_ode_integrated_exactly(chamber, p0
     tau, xdd = P.valve.valve_tau, 3.0 if abs(x0) < HALF else 0.0
     decay = np.exp(-DT / tau)
     got = predicted_pressure(_k.constants_array(kernel_constants(P)), chamber, p0, z0, np.array(pending), decay,
-                             tau, DT, x0, xd, xdd, flow_slope_bound(P))
+                             tau, DT, x0, xd, xdd, flow_slope_bound(P), 0.0)
     p, z = p0, z0
     for j, u in enumerate(pending):
         def rhs(t, y, u=u, z=z, t_j=j * DT):

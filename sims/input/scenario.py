@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from orthosim.actuator import PLANT_KEYS
+from orthosim.actuator.params import DEFAULT_LINE_DIAMETER_M
 from orthosim.sims.input import thresholds
 from orthosim.sims.input.thresholds import Threshold
 from orthosim.sims.input.toml_table import (ScenarioError, Table, builtin_stems, convert, read_toml, require,
@@ -130,16 +131,22 @@ class ControllerSpec:
     type: str = "backstepping"
     options: tuple[tuple[str, Any], ...] = ()
     delay_ticks: int = 0
+    #: `[plant]`'s pneumatic line (`line_length`, `line_diameter`, m; the plant's defaults where not given)
+    line_m: tuple[float, float] = (0.0, DEFAULT_LINE_DIAMETER_M)
 
     @property
     def make_options(self) -> dict[str, Any]:
         """The options `make_controller` gets: the file's, with a controller's delay predictor
-        (`predict_ticks`, control/predictor.py) set to `delay_ticks` unless the file gives it."""
+        (`predict_ticks`, control/predictor.py) set to `delay_ticks` and its nominal line (`line_length_m`,
+        `line_diameter_m`, control/line.py) to `[plant]`'s unless the file gives them."""
         out = dict(self.options)
         options_cls = _controller_options_cls("controller.type", self.type)
         fields = () if options_cls is None else {f.name for f in dataclasses.fields(options_cls)}
         if "predict_ticks" in fields and out.get("predict_ticks") is None:
             out["predict_ticks"] = self.delay_ticks
+        if "line_length_m" in fields:
+            out.setdefault("line_length_m", self.line_m[0])
+            out.setdefault("line_diameter_m", self.line_m[1])
         return out
 
 
@@ -487,6 +494,12 @@ def _plant(t: Table, world: str) -> tuple[tuple[str, Any], ...]:
     return tuple(values.items())
 
 
+def _line(plant: tuple[tuple[str, Any], ...]) -> tuple[float, float]:
+    """`[plant]`'s pneumatic line (length, inner diameter), m, each the plant's default where not given."""
+    values = dict(plant)
+    return float(values.get("line_length", 0.0)), float(values.get("line_diameter", DEFAULT_LINE_DIAMETER_M))
+
+
 def _checks(t: Table) -> tuple[Threshold, ...]:
     """`[checks]`: `metric = "OP NUMBER"` or a list of them (sims/input/thresholds.py), metrics of CHECKABLE_METRICS."""
     from orthosim.sims.output.metrics import CHECKABLE_METRICS
@@ -564,12 +577,14 @@ def _validate(data: Mapping[str, Any], default_name: str, source: str | None) ->
         extra = _wearer(top, orthosis)
         extra["lock_on_s"] = lock_on
 
+    plant = _plant(top.sub("plant"), world)
+    controller = _controller(top.sub("controller"), _world_delay(world))
     return Scenario(
         name=name, description=description, duration_s=duration, model=model, seed=seed,
         control_rate_hz=rate, settle_s=settle, transient_s=transient,
         physics=_physics(top.sub("physics")), force=force, stiffness=stiffness,
-        load=_load(top.sub("load"), nyquist), controller=_controller(top.sub("controller"), _world_delay(world)),
-        sensors=_sensors(top.sub("sensors")), orthosis_mode=mode, plant=_plant(top.sub("plant"), world),
+        load=_load(top.sub("load"), nyquist), controller=dataclasses.replace(controller, line_m=_line(plant)),
+        sensors=_sensors(top.sub("sensors")), orthosis_mode=mode, plant=plant,
         checks=_checks(top.sub("checks")), source=source, world=world, **extra,
         **_robustness(top, duration, world, wearer),
     )
