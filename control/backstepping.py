@@ -20,7 +20,9 @@ every deviation from the paper; the short form:
 * ẑ is the spool observer's estimate (`SpoolObserver`, eq. 12 exact under ZOH).
 * Behind a pneumatic line (options `line_length_m`, `line_diameter_m`: the controller's nominal line)
   every V of eq. 18–33 and of the predictor is the chamber's with the line's volume, V + α·V_l/γ
-  (control/line.py); V̇ and V̈ stay the chamber's. With no line (length 0) the law is the paper's.
+  (control/line.py; V̇ and V̈ stay the chamber's), and η2 is scaled by V/(V + α·V_l/γ), which keeps the
+  inner loop's gain from pressure to command the paper's at the line's acoustic modes. With no line
+  (length 0) the law is the paper's, bit for bit.
 * With `predict_ticks` = D > 0 (a transport delay of D ticks), every step above runs on the state
   predicted D ticks ahead (control/predictor.py): pressures, piston and reference at t_k + D·dt, where
   the command will act; ẑ already is the spool then (the observer integrates each command as sent).

@@ -12,7 +12,8 @@ resonance, a volume at the line's own exponent γ added to the chamber's: with t
     Ṗ = (R·T·α·ṁ − α_v·P·V̇)/(V + α·V_l/γ),    V_l = π·D²/4·L                      # eq. 1 with the line
 
 (the line's volume is constant, so V̇ and V̈ are the chamber's). With no line (V_l = 0) this is eq. 1
-exactly, bit for bit.
+exactly, bit for bit. The derivation, and what the controller does with it (the inner loop's gain, eq. 17
+unchanged): docs/control.md.
 """
 
 from __future__ import annotations
