@@ -67,8 +67,8 @@ REALISTIC_RANGES = {"valve_tau": 0.2, "valve_area": 0.1, "valve_dead_zone": 0.02
 REALISTIC_WEARER = 0.3
 REALISTIC_DELAY_TICKS = 1
 #: `world = "realistic"`'s plant-side `[plant]` keys (under the file's own): each valve's null leakage, 1e-8 m²
-#: per port, 0.5 % of its full open area (eq. 15 at |z| = 1: 2.0e-6 m²) [est]. Not the pneumatic line: a
-#: 0.3 m line the controller does not know breaks the bench's tracking (docs/robustness.md).
+#: per port, 0.5 % of its full open area (eq. 15 at |z| = 1: 2.0e-6 m²) [est]. Not the pneumatic line, a
+#: scenario option: the forearm line doubles a batch's run time (docs/robustness.md).
 REALISTIC_PLANT = {"valve_leak_area": 1e-8}
 #: The wearer's keys (models with a wearer only).
 WEARER_KEYS = ("wrist_inertia", "wrist_stiffness", "wrist_damping", "elbow_inertia", "elbow_stiffness",
