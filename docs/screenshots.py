@@ -8,8 +8,8 @@ Serves RECORDING (a .rrd file or a run folder) as `orthosim view --serve-web` do
 (`pip install playwright`; the browser is the system's: `--chromium PATH`, default `chromium` on PATH,
 e.g. Debian's `apt-get install chromium`; Playwright's own browser download is not needed), with
 ``&renderer=webgl`` (software WebGL: SwiftShader), waits until the recording has streamed in and the
-viewer has drawn it (`--wait` seconds, then until two shots 5 s apart are the same), and saves a PNG. `docs/make_images.sh` makes every picture
-of docs/recording.md with it.
+viewer has drawn it (`--wait` seconds, then until two shots 5 s apart are the same), and saves a PNG.
+`--docs` makes the runs of docs/recording.md in a temporary folder and takes each of its pictures.
 """
 
 from __future__ import annotations
