@@ -404,14 +404,22 @@ class BacksteppingController(SlidingPressureController):
         out["beta_limited"] = d[6] != 0
         return out
 
+    def kernel_arguments(self) -> tuple[tuple, tuple, np.ndarray]:
+        """(constants, state, diag): the tick kernel's arguments before and after its ten per-tick inputs, so
+        that `_STEP_KERNELS[predict_ticks > 0](*constants, *step_inputs(…), *state, u, pd, clipped, diag)` is
+        one `step`. The state arrays are the controller's own, updated in place; `diag` (7, B, 2) becomes
+        `diagnostics`. A loop compiled around the kernel (sims/engine/bench_tick.py) makes the same call."""
+        b = self.batch_size
+        z = self.observer.z = as_batch(self.observer.z, (b, 2), "observer.z")
+        self._diag = np.empty((len(DIAGNOSTICS), b, 2))
+        return ((self._model_constants, self.desired.constants, self._gains, self._predictor_constants),
+                (self.integral, z, self._pending, self._z_now), self._diag)
+
     def step(self, measurement: Measurement, reference: Reference) -> ControlOutput:
         b = self.batch_size
         u, pd = np.empty((b, 2)), np.empty((b, 2))
         clipped = np.empty(b, dtype=bool)
-        diag = np.empty((len(DIAGNOSTICS), b, 2))
-        z = self.observer.z = as_batch(self.observer.z, (b, 2), "observer.z")
-        _STEP_KERNELS[self.predict_ticks > 0](self._model_constants, self.desired.constants, self._gains,
-                                              self._predictor_constants, *step_inputs(b, measurement, reference),
-                                              self.integral, z, self._pending, self._z_now, u, pd, clipped, diag)
-        self._diag = diag
+        constants, state, diag = self.kernel_arguments()
+        _STEP_KERNELS[self.predict_ticks > 0](*constants, *step_inputs(b, measurement, reference), *state,
+                                              u, pd, clipped, diag)
         return ControlOutput(valve_command=u, pressure_desired_pa=pd, clipped=clipped)

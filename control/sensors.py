@@ -114,6 +114,12 @@ def kalman_gain(dt_s: float, jerk_psd: float, measurement_var: float):
     return f, k[:, 0]
 
 
+@_k.jitable
+def pressure_bias(offset_pa, drift_pa_s, time_s, t0_s):
+    """A pressure sensor's offset plus its drift since the first sample at t0_s (Pa); arrays or floats."""
+    return offset_pa + drift_pa_s * (time_s - t0_s)
+
+
 @_k.jit
 def _adc(value, noise, quantum, lo, hi):
     """true + noise, rounded to the ADC step (half to even, as np.round) when quantum > 0, clipped to the
@@ -184,17 +190,50 @@ class SensorSuite:
         """(2,) Pa: each pressure sensor's offset plus its drift since the first sample."""
         if self._t0 is None:
             self._t0 = time_s
-        return self._offset + self._drift * (time_s - self._t0)
+        return pressure_bias(self._offset, self._drift, time_s, self._t0)
+
+    def _draw_block(self) -> None:
+        n, b, c = self.config.noise_block, self.batch_size, self.config
+        self._block_p = self._rng.standard_normal((n, b, 2)) * c.pressure_noise_pa
+        self._block_x = self._rng.standard_normal((n, b)) * c.position_noise_m
+        self._i = 0
 
     def _noise(self):
         if self._i >= len(self._block_p):
-            n, b, c = self.config.noise_block, self.batch_size, self.config
-            self._block_p = self._rng.standard_normal((n, b, 2)) * c.pressure_noise_pa
-            self._block_x = self._rng.standard_normal((n, b)) * c.position_noise_m
-            self._i = 0
+            self._draw_block()
         i = self._i
         self._i += 1
         return self._block_p[i], self._block_x[i]
+
+    def noise_table(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """The noise of the next `n_samples` samples, pressure (n, B, 2) and position (n, B) (σ applied), taken
+        from the stream as that many `measure` calls take it (a compiled loop measures from this table)."""
+        b = self.batch_size
+        p, x = np.empty((n_samples, b, 2)), np.empty((n_samples, b))
+        k = 0
+        while k < n_samples:
+            if self._i >= len(self._block_p):
+                self._draw_block()
+            m = min(n_samples - k, len(self._block_p) - self._i)
+            p[k:k + m], x[k:k + m] = self._block_p[self._i:self._i + m], self._block_x[self._i:self._i + m]
+            self._i += m
+            k += m
+        return p, x
+
+    def kernel_arguments(self, time_s: float, n_samples: int) -> tuple[tuple, bool]:
+        """(arguments, first) for a loop compiled around `_measure_kernel` that takes the next `n_samples`
+        samples from `time_s` on, each as `measure` would: arguments = (ADC constants, estimator a and gain,
+        pressure offsets (2,), drifts (2,), biased, t0 of the drift, pressure noise (n, B, 2), position noise
+        (n, B), estimator state (B, 3), updated in place); `first`: the first of them starts the estimator.
+        The suite's stream and drift clock advance as after those `measure` calls (sims/engine/bench_tick.py)."""
+        first = self._state is None
+        if first:
+            self._state = np.zeros((self.batch_size, 3))
+        if self._t0 is None:
+            self._t0 = time_s
+        noise_p, noise_x = self.noise_table(n_samples)
+        return ((self._adc, self._a, self._gain, self._offset, self._drift, self._biased, float(self._t0),
+                 noise_p, noise_x, self._state), first)
 
     def measure(self, time_s: float, pressure_pa, position_m) -> Measurement:
         """One sample: true absolute pressures (B, 2) and piston position (B,) → `Measurement`."""

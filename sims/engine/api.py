@@ -72,8 +72,8 @@ class ProgressBar:
 def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_dir: str | Path | None = None,
                  duration_s: float | None = None, overrides: Sequence[str] = (),
                  progress: bool | Callable[[int, int], None] = False, rrd: bool = True,
-                 controller=None, sensors=None, baseline: "str | Path | Traces | RunResult | None" = None
-                 ) -> RunResult:
+                 controller=None, sensors=None, baseline: "str | Path | Traces | RunResult | None" = None,
+                 engine: str = "auto") -> RunResult:
     """Run a scenario (a `Scenario`, a built-in name, a TOML path, or None for the default built-in).
 
     `overrides` are `key.path=value` strings as for `--set` (names/paths only); `duration_s` replaces
@@ -87,7 +87,8 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
     `baseline` = a run folder (with traces.csv), its `Traces` or `RunResult`, or "none"; by default the
     scenario's `baseline` key decides ("auto": the same scenario and seed with `orthosis.mode = "off"`
     is run first — with `out_dir` it is written to DIR/baseline/ — unless this run is itself off, when
-    it is its own baseline)."""
+    it is its own baseline). `engine` picks a bench run's loop (`loop.ENGINES`: "auto", the compiled
+    bench loop where it supports the run; "python"; "compiled"): the results are the same."""
     if isinstance(scenario_or_name, Scenario):
         if overrides:
             raise TypeError("overrides apply to scenario files: pass a name or a path, or use "
@@ -119,14 +120,14 @@ def run_scenario(scenario_or_name: Scenario | str | Path | None = None, *, out_d
                                                      scenario_name=scenario.name, seed=scenario.seed,
                                                      tremor=scenario.has_wearer)
     try:
-        return _run(scenario, out_dir, controller, sensors, callback, progress, baseline, recording)
+        return _run(scenario, out_dir, controller, sensors, callback, progress, baseline, recording, engine)
     except BaseException:
         if recording is not None:
             recording.abort()  # no recording.rrd from a run that failed or was interrupted
         raise
 
 
-def _run(scenario, out_dir, controller, sensors, callback, progress, baseline, recording) -> RunResult:
+def _run(scenario, out_dir, controller, sensors, callback, progress, baseline, recording, engine) -> RunResult:
     """run_scenario's body once the recording (if any) has been started."""
     base_traces, base_source, base_result = None, None, None
     if scenario.has_wearer:
@@ -134,7 +135,7 @@ def _run(scenario, out_dir, controller, sensors, callback, progress, baseline, r
 
     t0 = time.perf_counter()
     sim = simulate(scenario, controller=controller, sensors=sensors, progress=callback,
-                   poses=recording is not None)
+                   poses=recording is not None, engine=engine)
     wall = time.perf_counter() - t0
     traces = simulation_traces(sim)
     if recording is not None:  # the writer logs and saves while we compute metrics and write traces.csv

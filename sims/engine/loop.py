@@ -129,10 +129,12 @@ class Guard:
         self.bounds_lo[plant.spool_idx], self.bounds_hi[plant.spool_idx] = -GUARD_SPOOL, GUARD_SPOOL
         self.actuator_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, i) or f"actuator {i}"
                                for i in range(m.nu)]
+        #: `_guard_ok`'s arguments (a compiled loop calls it with them too)
+        self.fast_args = (self._warning_number, self.warning_idx, self.seen, self._act, self.bounds_lo,
+                          self.bounds_hi, self._qpos, self._qvel)
 
     def check(self, time_s: float) -> None:
-        if not _guard_ok(self._warning_number, self.warning_idx, self.seen, self._act, self.bounds_lo,
-                         self.bounds_hi, self._qpos, self._qvel):
+        if not _guard_ok(*self.fast_args):
             self._diagnose(time_s)
 
     def _diagnose(self, time_s: float) -> None:
@@ -166,14 +168,14 @@ class Guard:
             raise SimulationDiverged(time_s, self.v_names[i], float(d.qvel[i]), f"|qvel| > {GUARD_QVEL:g}")
 
 
-def make_guard(plant, nstep: int) -> "tuple[Callable[[float], None] | None, int, float]":
-    """(check, every, dt_tick): the plant's `Guard.check` to call every `every` ticks (and on the last)
-    with the time at the end of the tick, tick length `dt_tick` s. check is None for plants without one
+def make_guard(plant, nstep: int) -> "tuple[Guard | None, int, float]":
+    """(guard, every, dt_tick): the plant's `Guard`, to check every `every` ticks (and on the last) with
+    the time at the end of the tick, tick length `dt_tick` s. guard is None for plants without one
     MjData (e.g. a batch plant)."""
     if not isinstance(plant, MujocoPlant):
         return None, 1, 0.0
     dt_tick = nstep * float(plant.model.opt.timestep)
-    return Guard(plant).check, max(1, round(GUARD_INTERVAL_S / dt_tick)), dt_tick
+    return Guard(plant), max(1, round(GUARD_INTERVAL_S / dt_tick)), dt_tick
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -512,7 +514,8 @@ class _Ticks:
         self.vent_out = ControlOutput(np.full((b, 2), VENT_COMMAND), np.full((b, 2), np.nan), np.zeros(b, bool))
         self.times = refs.times_s.tolist()
         self._plant, self._read, self._advance, self._nstep = plant, plant.read, plant.advance, nstep
-        self._guard, self._guard_every, self._dt_tick = make_guard(plant, nstep)
+        guard, self._guard_every, self._dt_tick = make_guard(plant, nstep)
+        self._guard = None if guard is None else guard.check
         self._sample = None if sampler is None else sampler.maybe_record
         self._progress, self._every = progress, max(1, n // 200)
 
@@ -669,12 +672,14 @@ def make_controller_and_sensors(scenario: Scenario, params: PneumaticParams, bat
 
 
 def simulate(scenario: Scenario, *, controller=None, sensors=None,
-             progress: Callable[[int, int], None] | None = None, poses: bool = False) -> Simulation:
+             progress: Callable[[int, int], None] | None = None, poses: bool = False,
+             engine: str = "auto") -> Simulation:
     """Compile the scenario's model and run the closed loop (B = 1).
 
     `controller` / `sensors` default to the scenario's (from `orthosim.control`); tests and benchmarks may
     pass stand-ins with the same methods. With `poses`, body poses are sampled at the recording's
-    display rate for a Rerun recording."""
+    display rate for a Rerun recording. `engine` (`ENGINES`) picks the bench's loop; a model with a
+    wearer always runs `run_tremor_loop`."""
     model = build_model(scenario)
     if scenario.has_wearer:
         return simulate_wearer(scenario, model, controller=controller, sensors=sensors,
@@ -705,10 +710,36 @@ def simulate(scenario: Scenario, *, controller=None, sensors=None,
         from orthosim.sims.output.recording import PoseSampler
 
         sampler = PoseSampler(model, control_rate_hz=scenario.control_rate_hz, n_ticks=len(times))
-    rec = run_loop(plant, controller, sensors, refs, nstep, vent=vent, load_commands=loads,
-                   progress=progress, sampler=sampler, faults=_fault_schedule(scenario, times, plant),
-                   delay_ticks=run_delay_ticks(scenario))
+    faults = _fault_schedule(scenario, times, plant)
+    delay = run_delay_ticks(scenario)
+    if _compiled_bench(engine, plant, controller, sensors, vent, faults):
+        from orthosim.sims.engine import bench_tick
+
+        rec = bench_tick.run(plant, controller, sensors, refs, nstep, load_commands=loads, progress=progress,
+                             sampler=sampler, delay_ticks=delay)
+    else:
+        rec = run_loop(plant, controller, sensors, refs, nstep, vent=vent, load_commands=loads,
+                       progress=progress, sampler=sampler, faults=faults, delay_ticks=delay)
     return Simulation(rec, refs, params, model, nstep, scenario, sampler)
+
+
+#: `simulate`'s choice of loop for a bench model: "auto" (the compiled bench loop where it supports the run,
+#: else `run_loop`), "python" (`run_loop`), "compiled" (the compiled loop, or RunError naming why not).
+ENGINES = ("auto", "python", "compiled")
+
+
+def _compiled_bench(engine: str, plant, controller, sensors, vent: bool, faults) -> bool:
+    """Whether `simulate` runs the bench through `bench_tick.run` (the dispatch of `ENGINES`)."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine = {engine!r}: expected one of {ENGINES}")
+    if engine == "python":
+        return False
+    from orthosim.sims.engine import bench_tick
+
+    reason = bench_tick.unsupported(plant, controller, sensors, vent=vent, faults=faults)
+    if reason is not None and engine == "compiled":
+        raise RunError(f"the compiled bench loop cannot run this: {reason} (engine \"auto\" or \"python\")")
+    return reason is None
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -213,6 +213,14 @@ class PoseSampler:
         self._countdown = self.every - 1
         self.record(time_s, data)
 
+    def skip(self, max_ticks: int) -> int:
+        """After `maybe_record` of a tick: count down the following ticks that take no frame, at most
+        `max_ticks`, as that many `maybe_record` calls would; returns how many (a compiled loop runs them
+        without calling back)."""
+        n = min(self._countdown, max_ticks)
+        self._countdown -= n
+        return n
+
     def record(self, time_s: float, data: mujoco.MjData) -> None:
         """Copy one frame now (unconditionally)."""
         i = self.n
