@@ -48,6 +48,8 @@ from orthosim.sims.engine import loop as _loop
 from orthosim.sims.engine import mujoco_c as _mujoco_c
 from orthosim.sims.engine.loop import (_SINGLE_STAGE, MujocoPlant, Recording, _finish, _gather_state, _guard_ok,
                                        make_guard)
+from orthosim.sims.input import fault_ticks as _fault_ticks
+from orthosim.sims.input.fault_ticks import command_faults, sensor_faults
 from orthosim.sims.engine.mujoco_c import (STATE_TIME, mj_fwdPosition, mj_fwdVelocity, mj_getState, mj_step,
                                            mj_step1, mj_step2)
 
@@ -55,6 +57,14 @@ from orthosim.sims.engine.mujoco_c import (STATE_TIME, mj_fwdPosition, mj_fwdVel
 CHUNK_TICKS = 1000
 
 _STEP, _STEP_PREDICT = _STEP_KERNELS  # module globals: the compiled loop calls them by name
+
+
+def _no_faults(n_ticks: int) -> tuple:
+    """`FaultSchedule.kernel_arguments` of a run without faults (no fault ever active)."""
+    return (np.zeros((0, n_ticks), dtype=bool), np.zeros((0, 1), dtype=bool), np.zeros((0, 2), dtype=bool),
+            np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 1, 2)), np.zeros(0, dtype=bool), np.zeros((1, 2)),
+            np.zeros(1, dtype=bool), np.zeros(0, dtype=np.int64), np.zeros(0), np.full(n_ticks, -1, dtype=np.int64),
+            np.zeros((0, 1, 2, 2)))
 
 
 def unsupported(plant, controller, sensors, *, vent: bool, faults) -> str | None:
@@ -67,8 +77,6 @@ def unsupported(plant, controller, sensors, *, vent: bool, faults) -> str | None
         return f"the controller is {type(controller).__name__}, not the backstepping controller"
     if type(sensors) is not SensorSuite:
         return f"the sensors are {type(sensors).__name__}, not a SensorSuite"
-    if faults is not None:
-        return "the run has [[faults]]"
     return None
 
 
@@ -103,22 +111,30 @@ def _make_ticks(digest: str, predict: bool):
     controller kernel with or without the delay predictor."""
 
     @jit
-    def bench_ticks(k0, k1, first, mj, gather, sense, refs, control, guard, rec, scratch):
+    def bench_ticks(k0, k1, first, mj, gather, sense, refs, control, faults, guard, rec, scratch):
         """Ticks k0 … k1 − 1 (see the module docstring). Returns (k, failed): k = k1, or the tick after
         which the guard's fast path failed (failed = True)."""
         digest  # noqa: B018  part of numba's cache key: sources of every inlined file
         model, data, nstep, single_stage, ctrl, chambers, load_actuator, time_buf, delay, guard_every = mj
         times, fd, fr, fa, kd, kr, ka, load = refs
         constants, state = control
+        active, members, chambers_f, s_kind, s_value, held, held_set, last_p, has_last, c_kind, c_value, \
+            input_at, input_values, fault_inputs = faults
         rec_time, rec_plant, rec_u, rec_pd, rec_clipped, rec_p, rec_x = rec
-        p_true, x_true, p, x, v, acc, u, pd, clipped, diag = scratch
+        p_true, x_true, p_raw, p, x, v, acc, u, pd, clipped, diag = scratch
         n = rec_time.shape[0]
         for k in range(k0, k1):
             packed = rec_plant[k]
             _gather_state(*gather, packed)  # 1. read
             mj_getState(model, data, time_buf.ctypes.data, STATE_TIME)
             rec_time[k] = time_buf[0]
-            _sense(sense, k, times[k], first and k == k0, packed, p_true, x_true, p, x, v, acc)  # 2.
+            _sense(sense, k, times[k], first and k == k0, packed, p_true, x_true, p_raw, x, v, acc)  # 2.
+            j = input_at[k]  # 3. faults: the plant's inputs where they change, the sensors
+            if j >= 0:
+                for c in range(2):
+                    fault_inputs[2 * c] = input_values[j, 0, c, 0]
+                    fault_inputs[2 * c + 1] = input_values[j, 0, c, 1]
+            sensor_faults(k, active, members, chambers_f, s_kind, s_value, held, held_set, last_p, has_last, p_raw, p)
             rec_p[k] = p
             rec_x[k] = x
             if predict:  # 4. controller
@@ -131,6 +147,7 @@ def _make_ticks(digest: str, predict: bool):
                 rec_u[k + delay] = u
                 rec_pd[k + delay] = pd
                 rec_clipped[k + delay] = clipped
+            command_faults(k, active, members, chambers_f, c_kind, c_value, rec_u[k])  # 5. a stuck valve
             for c in range(2):  # 6. apply
                 ctrl[chambers[c]] = rec_u[k, 0, c]
             if load_actuator >= 0:
@@ -143,12 +160,13 @@ def _make_ticks(digest: str, predict: bool):
     return bench_ticks
 
 
-_DIGEST = _backstepping._DIGEST + _k.sources_digest(_sensors, _loop, _mujoco_c, sys.modules[__name__])
+_DIGEST = _backstepping._DIGEST + _k.sources_digest(_sensors, _loop, _mujoco_c, _fault_ticks, sys.modules[__name__])
 _TICKS = (_make_ticks(_DIGEST, False), _make_ticks(_DIGEST, True))
 
 
 def run(plant: MujocoPlant, controller: BacksteppingController, sensors: SensorSuite, refs, nstep: int, *,
-        load_commands: np.ndarray | None = None, progress=None, sampler=None, delay_ticks: int = 0) -> Recording:
+        load_commands: np.ndarray | None = None, progress=None, sampler=None, faults=None,
+        delay_ticks: int = 0) -> Recording:
     """`loop.run_loop` compiled, for what `unsupported` accepts (the plant reset, the controller too)."""
     m, d = plant.model, plant.data
     n = len(refs.times_s)
@@ -167,7 +185,8 @@ def run(plant: MujocoPlant, controller: BacksteppingController, sensors: SensorS
              refs.stiffness_rate_n_m_s, refs.stiffness_accel_n_m_s2, load)
     rows = (rec.time_s, rec.plant, rec.valve_command, rec.pressure_desired_pa, rec.clipped,
             rec.pressure_measured_pa, rec.piston_position_measured_m)
-    scratch = (np.empty((1, 2)), np.empty(1), np.empty((1, 2)), np.empty(1), np.empty(1), np.empty(1),
+    fault_args = _no_faults(n) if faults is None else faults.kernel_arguments()
+    scratch = (np.empty((1, 2)), np.empty(1), np.empty((1, 2)), np.empty((1, 2)), np.empty(1), np.empty(1), np.empty(1),
                np.empty((1, 2)), np.empty((1, 2)), np.empty(1, dtype=bool), diag)
     ticks = _TICKS[controller.predict_ticks > 0]
     every = max(1, n // 200)  # progress as `run_loop` reports it
@@ -180,7 +199,7 @@ def run(plant: MujocoPlant, controller: BacksteppingController, sensors: SensorS
         start = k
         while start < stop:
             done, failed = ticks(start, stop, first, mj, gather, sense, table, (constants, state),
-                                 guard.fast_args, rows, scratch)
+                                 (*fault_args, plant._fault_inputs), guard.fast_args, rows, scratch)
             first = False
             if failed:  # today's diagnosis (raises SimulationDiverged), or the run goes on
                 guard.check(float(times[done]) + dt_tick)

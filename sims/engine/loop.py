@@ -716,7 +716,7 @@ def simulate(scenario: Scenario, *, controller=None, sensors=None,
         from orthosim.sims.engine import bench_tick
 
         rec = bench_tick.run(plant, controller, sensors, refs, nstep, load_commands=loads, progress=progress,
-                             sampler=sampler, delay_ticks=delay)
+                             sampler=sampler, faults=faults, delay_ticks=delay)
     else:
         rec = run_loop(plant, controller, sensors, refs, nstep, vent=vent, load_commands=loads,
                        progress=progress, sampler=sampler, faults=faults, delay_ticks=delay)

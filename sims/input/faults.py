@@ -46,6 +46,8 @@ from typing import Any
 
 import numpy as np
 
+from orthosim.sims.input import fault_ticks as _ticks
+
 FAULT_KINDS = ("supply_drop", "sensor_dropout", "sensor_stuck", "valve_stuck", "vented")
 CHAMBERS = ("a", "b", "both")
 DEFAULT_LEAK_AREA_M2 = 4.9e-6  # π (2.5 mm)² / 4: a 2.5 mm bore hose off the chamber port
@@ -159,23 +161,46 @@ class FaultSchedule:
         self.any_active = self.active.any(axis=0)
         self.plant = plant
         self.p_min, self.p_max = pressure_range_pa
-        self.held: dict[int, np.ndarray] = {}
-        self.last_meas = None
+        b = plant.batch_size
+        self.member_mask = np.zeros((len(self.faults), b), dtype=bool)
+        self.chamber_mask = np.zeros((len(self.faults), 2), dtype=bool)
+        self.sensor_kind = np.zeros(len(self.faults), dtype=np.int64)
+        self.sensor_value = np.zeros(len(self.faults))
+        self.command_kind = np.zeros(len(self.faults), dtype=np.int64)
+        self.command_value = np.zeros(len(self.faults))
+        for i, (f, rows) in enumerate(zip(self.faults, self.members)):
+            self.member_mask[i, rows] = True
+            self.chamber_mask[i, list(f.chambers)] = True
+            if f.kind == "sensor_dropout":
+                self.sensor_kind[i] = _ticks.SENSOR_VALUE
+                self.sensor_value[i] = self.p_min if f.reading == "min" else self.p_max
+            elif f.kind == "sensor_stuck":
+                self.sensor_kind[i] = _ticks.SENSOR_HELD
+            elif f.kind == "valve_stuck" or (f.kind == "vented" and not f.valve_connected):
+                self.command_kind[i] = _ticks.COMMAND_VALUE
+                self.command_value[i] = f.command if f.kind == "valve_stuck" else 0.0
+        # a stuck sensor's hold: `fault_ticks.sensor_faults` fills it in place
+        self.held = np.zeros((len(self.faults), b, 2))
+        self.held_set = np.zeros(len(self.faults), dtype=bool)
+        self.last_pressure = np.zeros((b, 2))
+        self.has_last = np.zeros(1, dtype=bool)
         plant_faults = [i for i, f in enumerate(self.faults) if f.kind in ("supply_drop", "vented")]
         if plant_faults and not hasattr(plant, "set_fault_inputs"):
             from orthosim.sims.engine.loop import RunError
 
             raise RunError("supply_drop / vented faults need a plant with fault inputs (plant.set_fault_inputs)")
-        self._inputs = self._input_changes(plant_faults, plant.batch_size)
+        self.input_at, self.input_values = self._input_changes(plant_faults, b, len(t))
 
-    def _input_changes(self, plant_faults: list[int], batch_size: int) -> dict[int, np.ndarray]:
-        """{tick: the plant's fault inputs (B, 2, 2) from that tick on}, on the ticks where they change
-        (per member and chamber: leak area to the atmosphere (m²), supply pressure change (Pa))."""
+    def _input_changes(self, plant_faults: list[int], batch_size: int, n_ticks: int) -> tuple[np.ndarray, np.ndarray]:
+        """The plant's fault inputs on the ticks where they change (per member and chamber: leak area to the
+        atmosphere (m²), supply pressure change (Pa)): input_at (T,), the row of input_values (n, B, 2, 2)
+        that holds from tick k on, or −1 where nothing changes."""
+        input_at, values = np.full(n_ticks, -1, dtype=np.int64), []
         if not plant_faults:
-            return {}
+            return input_at, np.zeros((0, batch_size, 2, 2))
         act = self.active[plant_faults]
         edges = np.flatnonzero(np.any(act[:, 1:] != act[:, :-1], axis=0)) + 1
-        changes, last = {}, np.zeros((batch_size, 2, 2))
+        last = np.zeros((batch_size, 2, 2))
         for k in ([0] if act.size and act[:, 0].any() else []) + edges.tolist():
             inputs = np.zeros((batch_size, 2, 2))
             for i in plant_faults:
@@ -188,50 +213,37 @@ class FaultSchedule:
                     else:
                         inputs[rows, c, 1] -= f.pressure_pa
             if not np.array_equal(inputs, last):
-                changes[k] = last = inputs
-        return changes
+                input_at[k], last = len(values), inputs
+                values.append(inputs)
+        return input_at, np.array(values).reshape(len(values), batch_size, 2, 2)
+
+    def kernel_arguments(self) -> tuple:
+        """The arrays of `fault_ticks.sensor_faults` and `command_faults` and the plant inputs, for a loop
+        compiled around them (sims/engine/bench_tick.py): (active, members, chambers, sensor kind and value,
+        held, held_set, last pressure, has_last, command kind and value, input_at, input_values)."""
+        return (self.active, self.member_mask, self.chamber_mask, self.sensor_kind, self.sensor_value, self.held,
+                self.held_set, self.last_pressure, self.has_last, self.command_kind, self.command_value,
+                self.input_at, self.input_values)
 
     def measurement(self, k: int, meas):
-        inputs = self._inputs.get(k)
-        if inputs is not None:
-            self.plant.set_fault_inputs(inputs)
+        j = self.input_at[k]
+        if j >= 0:
+            self.plant.set_fault_inputs(self.input_values[j])
         if meas is None:
             return meas
-        if not self.any_active[k]:
-            self.last_meas = meas
-            return meas
-        p = None
-        for i in np.flatnonzero(self.active[:, k]):
-            f, rows = self.faults[i], self.members[i]
-            if f.kind not in ("sensor_dropout", "sensor_stuck"):
-                continue
-            if p is None:
-                p = np.array(meas.pressure_pa, dtype=float, copy=True)
-            for c in f.chambers:
-                if f.kind == "sensor_dropout":
-                    p[rows, c] = self.p_min if f.reading == "min" else self.p_max
-                else:
-                    if i not in self.held:
-                        prev = self.last_meas if self.last_meas is not None else meas
-                        self.held[i] = np.array(prev.pressure_pa, dtype=float, copy=True)
-                    p[rows, c] = self.held[i][rows, c]
-        self.last_meas = meas
-        if p is None:
+        p = np.empty_like(meas.pressure_pa, dtype=float)
+        if not _ticks.sensor_faults(k, self.active, self.member_mask, self.chamber_mask, self.sensor_kind,
+                                    self.sensor_value, self.held, self.held_set, self.last_pressure,
+                                    self.has_last, meas.pressure_pa, p):
             return meas
         return dataclasses.replace(meas, pressure_pa=p)
 
     def command(self, k: int, out):
         if not self.any_active[k]:
             return out
-        u = None
-        for i in np.flatnonzero(self.active[:, k]):
-            f, rows = self.faults[i], self.members[i]
-            if f.kind == "valve_stuck" or (f.kind == "vented" and not f.valve_connected):
-                if u is None:
-                    u = np.array(out.valve_command, dtype=float, copy=True)
-                for c in f.chambers:
-                    u[rows, c] = f.command if f.kind == "valve_stuck" else 0.0
-        if u is None:
+        u = np.array(out.valve_command, dtype=float, copy=True)
+        if not _ticks.command_faults(k, self.active, self.member_mask, self.chamber_mask, self.command_kind,
+                                     self.command_value, u):
             return out
         return dataclasses.replace(out, valve_command=u)
 
