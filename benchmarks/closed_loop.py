@@ -1,17 +1,18 @@
 """Closed-loop speed: real-time factor of a paper-fig4 run and its cost over bare physics.
 
-    python benchmarks/closed_loop.py [--duration 20] [--profile-duration 2] [--top 15]
+    python benchmarks/closed_loop.py [--duration 20] [--set KEY=VALUE ...] [--profile-duration 2] [--top 15]
 
 Prints, from one invocation:
 1. the real-time factor of a `--duration` s paper-fig4 run (the real controller and sensors; the wall
-   time covers model compile, set-up and the loop; simulated time includes the settling period): the
-   fastest of 3 runs after a warm-up, with every run's wall time;
+   time covers model compile, set-up and the loop; simulated time includes the settling period) with the
+   compiled bench loop (the default, sims/engine/bench_tick.py) and with the Python loop (`run_loop`):
+   the fastest of 3 runs each after a warm-up, with every run's wall time;
 2. bare physics of the same model and timestep with constant commands, both as one `mj_step(nstep=all)`
-   call and as one `mj_step(nstep=N)` call per control tick from Python, and the closed loop's cost
-   relative to them;
-3. where the time goes per control tick (instrumented run: physics, plant read, sensors, controller,
-   the rest of the loop);
-4. a cProfile top list of a shorter run.
+   call and as one `mj_step(nstep=N)` call per control tick from Python; the run's own physics replayed
+   (its recorded commands, one compiled loop on `mj_step`); each loop's cost relative to them;
+3. where the time goes per control tick of the Python loop (instrumented run: physics, plant read,
+   sensors, controller, the rest of the loop);
+4. a cProfile top list of a shorter run (the compiled loop: set-up, the loop's chunks, metrics).
 
 1 and 2 are `orthosim.sims.workflows.perf.closed_loop` (also in `orthosim bench`).
 """
@@ -78,31 +79,36 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--profile-duration", type=float, default=2.0)
     ap.add_argument("--top", type=int, default=15)
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scenario override, as for `orthosim run --set` (e.g. world=ideal)")
     args = ap.parse_args()
 
-    c = closed_loop(args.duration)
+    c = closed_loop(args.duration, overrides=tuple(args.overrides))
     scenario, result, run, n_ticks = c["scenario"], c["result"], c["run"], c["n_ticks"]
-    print(f"paper-fig4, {args.duration:g} s (+{scenario.settle_s:g} s settling), {run['integrator']} "
+    print(f"paper-fig4 {' '.join(args.overrides)}, {args.duration:g} s (+{scenario.settle_s:g} s settling), {run['integrator']} "
           f"timestep {run['physics_timestep_s']:g} s, {run['physics_steps_per_tick']} steps per "
-          f"{1e3 / run['control_rate_hz']:g} ms tick, {n_ticks} ticks")
-    print(f"  closed loop: {run['wall_time_s']:.2f} s wall, real-time factor {run['real_time_factor']:.2f}x"
+          f"{1e3 / run['control_rate_hz']:g} ms tick, {n_ticks} ticks"
           f"   (force error {result.metrics['force_rms_error_pct']:.3g} %, passed={result.passed})")
-    print(f"    fastest of {c['repeats']} runs after a warm-up; all walls: "
-          + " ".join(f"{w:.2f}" for w in c["walls_s"]) + " s"
-          + f" (real-time factors {min(c['simulated_s'] / w for w in c['walls_s']):.1f}"
-            f"–{max(c['simulated_s'] / w for w in c['walls_s']):.1f}x)")
-
     one_call, per_tick, nstep, sim = c["bare_one_call_s"], c["bare_per_tick_s"], c["nstep"], c["simulated_s"]
-    print(f"  bare physics, constant commands, one mj_step call: {one_call:.2f} s wall, "
+    replay = c["replayed_physics_s"]
+    for engine, e in c["engines"].items():
+        print(f"  {engine} loop: {e['wall_s']:.3f} s wall, real-time factor {e['real_time_factor']:.1f}x; "
+              f"fastest of {len(e['walls_s'])} runs after a warm-up, all walls: "
+              + " ".join(f"{w:.3f}" for w in e["walls_s"]) + " s")
+    print(f"  bare physics, constant commands, one mj_step call: {one_call:.3f} s wall, "
           f"{sim / one_call:.1f}x real time, {1e6 * one_call / (n_ticks * nstep):.2f} µs per step")
-    print(f"  bare physics, one mj_step(nstep={nstep}) per tick from Python: {per_tick:.2f} s wall, "
+    print(f"  bare physics, one mj_step(nstep={nstep}) per tick from Python: {per_tick:.3f} s wall, "
           f"{sim / per_tick:.1f}x real time")
-    print(f"  closed-loop cost over bare physics: {run['wall_time_s'] / one_call:.1f}x (one call), "
-          f"{run['wall_time_s'] / per_tick:.1f}x (per-tick calls)")
+    print(f"  the run's own physics replayed (its commands, compiled mj_step loop): {replay:.3f} s wall, "
+          f"{sim / replay:.1f}x real time ({replay / one_call:.2f}x bare physics)")
+    for engine, e in c["engines"].items():
+        print(f"  {engine} closed-loop cost: {e['over_bare_one_call']:.2f}x bare physics (one call), "
+              f"{e['wall_s'] / per_tick:.2f}x (per-tick calls), {e['over_replayed_physics']:.2f}x its own "
+              f"physics replayed")
 
     short = scenario.with_duration(args.profile_duration)
     split = instrumented(short)
-    print(f"\nper control tick ({args.profile_duration:g} s instrumented run), µs:")
+    print(f"\nper control tick of the Python loop ({args.profile_duration:g} s instrumented run), µs:")
     for name, us in split.items():
         print(f"  {name:<45} {us:8.1f}  {100 * us / split['total']:5.1f} %")
 

@@ -16,6 +16,7 @@ velocity and acceleration estimates against the true derivatives (docs/control.m
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -101,7 +102,14 @@ class SensorConfig:
 
 
 def kalman_gain(dt_s: float, jerk_psd: float, measurement_var: float):
-    """(F, K): transition and steady-state Kalman gain of the white-jerk constant-acceleration model."""
+    """(F, K): transition and steady-state Kalman gain of the white-jerk constant-acceleration model (fresh
+    arrays; the Riccati solution is computed once per (dt, psd, variance))."""
+    f, k = _kalman_gain(float(dt_s), float(jerk_psd), float(measurement_var))
+    return np.array(f), np.array(k)
+
+
+@functools.lru_cache(maxsize=16)
+def _kalman_gain(dt_s: float, jerk_psd: float, measurement_var: float) -> tuple[tuple, tuple]:
     dt = dt_s
     f = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
     q = jerk_psd * np.array([[dt**5 / 20, dt**4 / 8, dt**3 / 6],
@@ -111,7 +119,7 @@ def kalman_gain(dt_s: float, jerk_psd: float, measurement_var: float):
     r = np.array([[max(measurement_var, 1e-18)]])
     p_prior = scipy.linalg.solve_discrete_are(f.T, h.T, q, r)
     k = p_prior @ h.T / (h @ p_prior @ h.T + r)
-    return f, k[:, 0]
+    return tuple(map(tuple, f)), tuple(k[:, 0])
 
 
 @_k.jitable

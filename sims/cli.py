@@ -100,6 +100,10 @@ def _add_run_and_list(subparsers) -> None:
                      help="tremor scenarios: the orthosis-off run to compare against (a folder with "
                           "traces.csv), or 'none'; default: run it (same scenario and seed, "
                           "orthosis.mode = off) into DIR/baseline/")
+    run.add_argument("--engine", choices=("auto", "python", "compiled"), default="auto",
+                     help="bench scenarios: the compiled loop where it supports the run (auto, the default), "
+                          "the Python loop, or the compiled loop or an error naming why not; the results "
+                          "are the same (docs/running.md, 'Speed')")
     subparsers.add_parser("list", help="list the built-in scenarios",
                           description="List the built-in scenarios with their descriptions.")
 

@@ -54,7 +54,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario, args.overrides)
         out = args.out if args.out is not None else Path("runs") / scenario.name
         result = run_scenario(scenario, out_dir=out, duration_s=args.duration, progress=True,
-                              rrd=not args.no_rrd, baseline=args.baseline)
+                              rrd=not args.no_rrd, baseline=args.baseline, engine=args.engine)
     except ScenarioError as exc:
         _error("run", str(exc))
         return 2

@@ -100,3 +100,15 @@ def test_dispatch_runs_stand_ins_in_python_and_names_why_compiled_cannot():
         run_scenario(dataclasses.replace(s, orthosis_mode="off"), rrd=False, engine="compiled")
     with pytest.raises(ValueError, match="engine = 'numba'"):
         run_scenario(s, rrd=False, engine="numba")
+
+
+def test_orthosim_run_takes_the_engine(tmp_path):
+    from orthosim.sims import cli
+
+    parser = cli._build_parser()
+    run = next(a for a in parser._subparsers._group_actions[0].choices["run"]._actions if a.dest == "engine")
+    assert tuple(run.choices) == loop.ENGINES and run.default == "auto"
+    codes = [cli.main(["run", "paper-fig4", "--engine", engine, "--duration", "0.6", "--no-rrd", "--out",
+                       str(tmp_path / engine)]) for engine in ("python", "compiled")]
+    assert codes[0] == codes[1] in (0, 1)  # (the checks of so short a run may fail, alike)
+    assert (tmp_path / "python" / "traces.csv").read_bytes() == (tmp_path / "compiled" / "traces.csv").read_bytes()

@@ -9,6 +9,8 @@ function's address). Pointers travel as integers: `MjModel._address`, `MjData._a
 
     mj_step(m, d), mj_step1(m, d), mj_step2(m, d), mj_fwdPosition(m, d), mj_fwdVelocity(m, d)
     mj_getState(m, d, out, STATE_TIME): data.time into out[0]
+
+and `replay`, physics alone under given commands (benchmarks/closed_loop.py).
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ from pathlib import Path
 import mujoco
 from llvmlite import binding as _llvm
 from numba import types
+
+from orthosim.actuator.kernels import jit
 
 
 def library_path() -> Path:
@@ -40,3 +44,13 @@ mj_fwdVelocity = types.ExternalFunction("mj_fwdVelocity", _MODEL_DATA)
 mj_getState = types.ExternalFunction("mj_getState", types.void(types.intp, types.intp, types.intp, types.int32))
 #: mj_getState's signature bit of the simulation time (mjtState.mjSTATE_TIME)
 STATE_TIME = int(mujoco.mjtState.mjSTATE_TIME)
+
+
+@jit
+def replay(model, data, ctrl, actuators, commands, nstep):
+    """Per row k of commands (T, len(actuators)): ctrl[actuators] = commands[k], then N mj_step calls."""
+    for k in range(commands.shape[0]):
+        for j in range(actuators.shape[0]):
+            ctrl[actuators[j]] = commands[k, j]
+        for _ in range(nstep):
+            mj_step(model, data)

@@ -142,38 +142,74 @@ def bare_physics(scenario, n_ticks: int) -> tuple[float, float, int]:
     return one_call, per_tick, nstep
 
 
+def replayed_physics(sim) -> float:
+    """Wall time of a run's physics alone: its model reset at the run's first recorded chamber pressures and
+    stepped through the run's recorded valve and load commands (N steps per tick, one compiled loop on
+    MuJoCo's C step, no controller or sensors): what the closed loop cannot avoid, with the commands that
+    make the plugin's chamber integration work as hard as in the run (constant commands let it coast)."""
+    from orthosim.sims.engine import loop, mujoco_c
+
+    rec, refs = sim.recording, sim.refs
+    plant = loop.MujocoPlant(sim.model)
+    plant.reset(float(refs.times_s[0]), rec.pressure_pa[0] - plant.atm_pa, refs.load_position_m[0])
+    idx, columns = list(plant.chambers), [rec.valve_command[:, 0, 0], rec.valve_command[:, 0, 1]]
+    if plant.load_actuator is not None:
+        idx.append(plant.load_actuator)
+        columns.append(refs.load_position_m[:, 0])
+    commands = np.stack(columns, axis=1)
+    d = plant.data
+    t = time.perf_counter()
+    mujoco_c.replay(sim.model._address, d._address, d.ctrl, np.array(idx, dtype=np.int64), commands, sim.nstep)
+    wall = time.perf_counter() - t
+    if not np.isfinite(d.act).all():
+        raise RuntimeError("the replayed physics diverged")
+    return wall
+
+
 CLOSED_LOOP_REPEATS = 3
+CLOSED_LOOP_ENGINES = ("compiled", "python")
 
 
 def closed_loop(duration_s: float = 20.0, scenario_name: str = "paper-fig4",
-                repeats: int = CLOSED_LOOP_REPEATS) -> dict:
+                repeats: int = CLOSED_LOOP_REPEATS, overrides: tuple[str, ...] = ()) -> dict:
     """Real-time factor of a run (wall time: model compile, set-up and loop; simulated time includes the
-    settling period) and bare physics of the same model and timestep over as many ticks. After a short
-    warm-up run (numba's cache, first-touch memory), `repeats` runs alternate with the bare-physics
-    measurements and the fastest of each is reported (this machine is shared: its speed varies by tens
-    of percent from minute to minute); `walls_s` lists every run."""
+    settling period) with each loop (`CLOSED_LOOP_ENGINES`: the compiled bench loop, the Python loop), bare
+    physics of the same model and timestep over as many ticks, and the run's own physics replayed
+    (`replayed_physics`). After a short warm-up run of each loop (numba's cache, first-touch memory),
+    `repeats` rounds alternate the runs and the physics measurements and the fastest of each is reported
+    (this machine is shared: its speed varies by tens of percent from minute to minute); `walls_s` lists
+    every run. The top-level keys describe the compiled loop's run, `engines` both; `overrides` as `--set`."""
     from orthosim.sims.engine.api import run_scenario
+    from orthosim.sims.engine.loop import simulate
     from orthosim.sims.input.scenario import load_scenario
 
-    scenario = load_scenario(scenario_name).with_duration(duration_s)
-    run_scenario(scenario.with_duration(min(duration_s, 0.5)), rrd=False)
-    walls, one_calls, per_ticks = [], [], []
-    result = None
+    scenario = load_scenario(scenario_name, list(overrides)).with_duration(duration_s)
+    for engine in CLOSED_LOOP_ENGINES:
+        run_scenario(scenario.with_duration(min(duration_s, 0.5)), rrd=False, engine=engine)
+    walls = {e: [] for e in CLOSED_LOOP_ENGINES}
+    results, one_calls, per_ticks, replays = {}, [], [], []
     for _ in range(max(1, repeats)):
-        r = run_scenario(scenario, rrd=False)
-        walls.append(r.metrics["run"]["wall_time_s"])
-        if walls[-1] == min(walls):
-            result = r
+        for engine in CLOSED_LOOP_ENGINES:
+            r = run_scenario(scenario, rrd=False, engine=engine)
+            walls[engine].append(r.metrics["run"]["wall_time_s"])
+            if walls[engine][-1] == min(walls[engine]):
+                results[engine] = r
         one_call, per_tick, nstep = bare_physics(scenario, len(r.traces))
         one_calls.append(one_call)
         per_ticks.append(per_tick)
+        replays.append(replayed_physics(simulate(scenario, engine="compiled")))
+    result = results["compiled"]
     run = result.metrics["run"]
     n_ticks = len(result.traces)
-    one_call, per_tick = min(one_calls), min(per_ticks)
+    one_call, per_tick, replay = min(one_calls), min(per_ticks), min(replays)
     sim = n_ticks / scenario.control_rate_hz
+    engines = {e: {"wall_s": min(w), "walls_s": w, "real_time_factor": sim / min(w),
+                   "over_bare_one_call": min(w) / one_call, "over_replayed_physics": min(w) / replay}
+               for e, w in walls.items()}
     return {"scenario": scenario, "result": result, "run": run, "n_ticks": n_ticks, "simulated_s": sim,
-            "wall_s": run["wall_time_s"], "real_time_factor": run["real_time_factor"], "walls_s": walls,
-            "repeats": len(walls), "bare_one_call_s": one_call, "bare_per_tick_s": per_tick, "nstep": nstep,
+            "wall_s": run["wall_time_s"], "real_time_factor": run["real_time_factor"], "walls_s": walls["compiled"],
+            "repeats": len(walls["compiled"]), "engines": engines, "bare_one_call_s": one_call,
+            "bare_per_tick_s": per_tick, "nstep": nstep, "replayed_physics_s": replay,
             "bare_one_call_rtf": sim / one_call, "bare_per_tick_rtf": sim / per_tick,
             "bare_us_per_step": 1e6 * one_call / (n_ticks * nstep)}
 
@@ -483,8 +519,9 @@ def run_bench(sizes: BenchSizes = DEFAULT, progress=None) -> dict:
     rows.append(_row("single_rtf", f"single run real-time factor, paper-fig4 {sizes.closed_loop_s:g} s, "
                      "no recording", c["real_time_factor"], "x", "bare physics, one mj_step call",
                      c["bare_one_call_rtf"],
-                     f"closed loop costs {c['wall_s'] / c['bare_one_call_s']:.1f}x bare physics "
-                     f"({c['wall_s'] / c['bare_per_tick_s']:.1f}x per-tick mj_step calls)"))
+                     f"compiled closed loop costs {c['wall_s'] / c['bare_one_call_s']:.2f}x bare physics "
+                     f"({c['wall_s'] / c['replayed_physics_s']:.2f}x its own physics replayed; the Python "
+                     f"loop {c['engines']['python']['over_bare_one_call']:.1f}x)"))
 
     say(f"recording overhead (paper-fig4, {sizes.recording_s:g} s)")
     r = recording_overhead(sizes.recording_s)
