@@ -734,9 +734,12 @@ def _compiled_bench(engine: str, plant, controller, sensors, vent: bool, faults)
         raise ValueError(f"engine = {engine!r}: expected one of {ENGINES}")
     if engine == "python":
         return False
-    from orthosim.sims.engine import bench_tick
-
-    reason = bench_tick.unsupported(plant, controller, sensors, vent=vent, faults=faults)
+    try:
+        from orthosim.sims.engine import bench_tick
+    except ImportError as exc:  # no MuJoCo shared library to call (the loops give the same results)
+        reason = f"it is not available ({exc})"
+    else:
+        reason = bench_tick.unsupported(plant, controller, sensors, vent=vent, faults=faults)
     if reason is not None and engine == "compiled":
         raise RunError(f"the compiled bench loop cannot run this: {reason} (engine \"auto\" or \"python\")")
     return reason is None

@@ -24,13 +24,18 @@ from numba import types
 from orthosim.actuator.kernels import jit
 
 
+#: The names of MuJoCo's shared library in the wheel (Linux, macOS, Windows).
+LIBRARY_PATTERNS = ("libmujoco.so*", "libmujoco*.dylib", "mujoco.dll")
+
+
 def library_path() -> Path:
-    """The libmujoco shared library inside the installed `mujoco` package."""
-    found = sorted(Path(mujoco.__file__).parent.glob("libmujoco.so*"))
-    if not found:
-        raise ImportError(f"no libmujoco.so* beside {mujoco.__file__}: the compiled loops need MuJoCo's "
-                          f"shared library from the mujoco wheel")
-    return found[0]
+    """The MuJoCo shared library inside the installed `mujoco` package (ImportError if there is none)."""
+    folder = Path(mujoco.__file__).parent
+    for pattern in LIBRARY_PATTERNS:
+        found = sorted(folder.glob(pattern))
+        if found:
+            return found[0]
+    raise ImportError(f"no MuJoCo shared library ({', '.join(LIBRARY_PATTERNS)}) in {folder}")
 
 
 _llvm.load_library_permanently(str(library_path()))
