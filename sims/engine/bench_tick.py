@@ -1,35 +1,35 @@
 """The bench closed loop compiled: `loop.run_loop`'s ticks in one numba loop around MuJoCo's C step.
 
 `run` is `run_loop` (same arguments, the same `Recording`, bit for bit) for the runs `unsupported`
-accepts: one bench `MujocoPlant`, the backstepping controller, a `SensorSuite`, the orthosis on.
-`loop.simulate` dispatches (`engine="auto"`: here when supported, else `run_loop`; docs/running.md,
-"Speed"). A tick is the same sequence of the same kernels as in `run_loop`, each stage one compiled call
-on arrays held outside the loop:
+accepts: one bench `MujocoPlant`, the backstepping controller, a `SensorSuite`, the orthosis on (faults
+and recordings included). `loop.simulate` dispatches (`engine="auto"`: here when supported, else
+`run_loop`; docs/running.md, "The loop"). A tick is the same sequence of the same kernels as in
+`run_loop`, each stage one compiled call on arrays the objects hand out (their `kernel_arguments`):
 
 1. read: `loop._gather_state` from MjData's arrays into the recording's plant row, `mj_getState` for
    data.time;
 2. sensors: the pressure offset and drift (`sensors.pressure_bias`), `sensors._measure_kernel` on the
-   tick's row of the noise table (`SensorSuite.kernel_arguments`: the run's noise drawn before the loop
-   from the suite's own stream, as its `measure` calls would draw it);
-3. [faults: the sensor faults (`faults.sensor_fault_kernel`)];
-4. controller: the backstepping tick kernel (`backstepping._STEP_KERNELS`, called with
-   `BacksteppingController.kernel_arguments`) on the reference table's row k; its output lands in the
-   recording D = `delay_ticks` rows later (`loop.CommandDelay`'s queue: rows before the first hold 0, NaN,
-   False as a fresh `Recording` does);
-5. [faults: a stuck valve on the command of row k];
+   tick's row of the noise table (the run's noise drawn before the loop from the suite's own stream, as
+   its `measure` calls would draw it: `SensorSuite.noise_table`);
+3. faults: the plant's fault inputs on the ticks they change, the sensor faults
+   (`fault_ticks.sensor_faults`);
+4. controller: the backstepping tick kernel (`backstepping._STEP_KERNELS`) on the reference table's
+   row k; its output lands in the recording D = `delay_ticks` rows later (`loop.CommandDelay`'s queue:
+   the rows before the first hold 0, NaN, False, as a fresh `Recording` does);
+5. faults: a stuck valve on row k's command (`fault_ticks.command_faults`);
 6. apply: row k's valve commands and the load command into data.ctrl;
 7. step: `MujocoPlant.advance`'s staging (mj_step2, mj_step × (N − 1), mj_step1; with RK4 mj_step × N,
    mj_fwdPosition, mj_fwdVelocity) through `mujoco_c`; the guard's fast path (`loop._guard_ok`) every
    `GUARD_INTERVAL_S` and on the last tick.
 
-The loop stops where the guard's fast path fails and Python takes over (`Guard.check`: today's
+The loop stops where the guard's fast path fails and Python takes over (`Guard.check`: the same
 `SimulationDiverged`, or the run goes on). It also returns to Python in chunks: at every pose frame of a
 recording (`PoseSampler.maybe_record` sees MjData as in `run_loop`), at every progress report, and at
 least every `CHUNK_TICKS` ticks (Ctrl-C is handled between chunks).
 
-Stages over state arrays: the tremor loop's estimator, torque canceller and strategy are further stages
-of the same form (a kernel on (state, tick inputs) → outputs in preallocated rows) between 2 and 4, their
-state tuples made by their objects as `kernel_arguments` does here.
+The tremor loop's estimator, torque canceller and strategy are further stages of the same form (a
+kernel on its object's state arrays and the tick's inputs, writing into preallocated rows) between 3
+and 4, with the reference table filled by the strategy's stage instead of read.
 """
 
 from __future__ import annotations
@@ -177,10 +177,9 @@ def run(plant: MujocoPlant, controller: BacksteppingController, sensors: SensorS
     sense, first = sensors.kernel_arguments(float(times[0]), n) if n else ((), False)
     load_actuator = -1 if load_commands is None or plant.load_actuator is None else int(plant.load_actuator)
     load = np.zeros((n, 1)) if load_actuator < 0 else np.ascontiguousarray(load_commands, dtype=float)
-    mj = (m._address, d._address, nstep, int(m.opt.integrator) in _SINGLE_STAGE, plant._ctrl,
+    gather, ctrl, fault_inputs = plant.kernel_arguments()
+    mj = (m._address, d._address, nstep, int(m.opt.integrator) in _SINGLE_STAGE, ctrl,
           plant.chambers.astype(np.int64), load_actuator, np.zeros(1), int(delay_ticks), guard_every)
-    gather = (plant._act, plant._ten_length, plant._ten_velocity, plant._qpos_v, plant._qvel_v, plant._act_rows,
-              plant.atm_pa, plant.tendon, plant.range_centre_m, plant.qpos_adr, plant.dof_adr)
     table = (times, refs.force_n, refs.force_rate_n_s, refs.force_accel_n_s2, refs.stiffness_n_m,
              refs.stiffness_rate_n_m_s, refs.stiffness_accel_n_m_s2, load)
     rows = (rec.time_s, rec.plant, rec.valve_command, rec.pressure_desired_pa, rec.clipped,
@@ -199,7 +198,7 @@ def run(plant: MujocoPlant, controller: BacksteppingController, sensors: SensorS
         start = k
         while start < stop:
             done, failed = ticks(start, stop, first, mj, gather, sense, table, (constants, state),
-                                 (*fault_args, plant._fault_inputs), guard.fast_args, rows, scratch)
+                                 (*fault_args, fault_inputs), guard.fast_args, rows, scratch)
             first = False
             if failed:  # today's diagnosis (raises SimulationDiverged), or the run goes on
                 guard.check(float(times[done]) + dt_tick)

@@ -350,6 +350,15 @@ class MujocoPlant:
         self._qpos_v, self._qvel_v, self._ctrl = d.qpos, d.qvel, d.ctrl
         self.fault_state = fault_state_slice(model)
         self._fault_inputs = d.plugin_state[self.fault_state]
+        self._gather_args = (self._act, self._ten_length, self._ten_velocity, self._qpos_v, self._qvel_v,
+                             self._act_rows, self.atm_pa, self.tendon, self.range_centre_m, self.qpos_adr,
+                             self.dof_adr)
+
+    def kernel_arguments(self) -> tuple[tuple, np.ndarray, np.ndarray]:
+        """(gather, ctrl, fault inputs) for a loop compiled around this plant (sims/engine/bench_tick.py):
+        `_gather_state(*gather, out)` is `read`'s state, and live views of data.ctrl and of the plugin's
+        fault inputs (`set_fault_inputs`' four slots)."""
+        return self._gather_args, self._ctrl, self._fault_inputs
 
     def _driven_joint(self) -> int:
         """The load servo's joint if there is one, else the hinge/slide joint that moves the tendon most."""
@@ -391,9 +400,7 @@ class MujocoPlant:
         new state (mj_step1, or mj_fwdPosition + mj_fwdVelocity) so that everything read here is at
         `data.time`."""
         packed = np.empty((1, PLANT_WIDTH))
-        _gather_state(self._act, self._ten_length, self._ten_velocity, self._qpos_v, self._qvel_v,
-                      self._act_rows, self.atm_pa, self.tendon, self.range_centre_m, self.qpos_adr, self.dof_adr,
-                      packed)
+        _gather_state(*self._gather_args, packed)
         return PlantState(self.data.time, *_packed_views(packed), packed)
 
     def apply(self, valve_command: np.ndarray, load_command: np.ndarray | None) -> None:
