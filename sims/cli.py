@@ -103,7 +103,7 @@ def _add_run_and_list(subparsers) -> None:
     run.add_argument("--engine", choices=("auto", "python", "compiled"), default="auto",
                      help="bench scenarios: the compiled loop where it supports the run (auto, the default), "
                           "the Python loop, or the compiled loop or an error naming why not; the results "
-                          "are the same (docs/running.md, 'Speed')")
+                          "are the same (docs/running.md, 'The loop')")
     subparsers.add_parser("list", help="list the built-in scenarios",
                           description="List the built-in scenarios with their descriptions.")
 

@@ -8,9 +8,10 @@ One control tick (period dt = 1/control_rate_hz, default 0.5 ms):
 4. the tick is recorded (state at t_k, commands applied from t_k);
 5. `mj_step(nstep=N)` with N = dt / timestep physics steps; the commands are held (ZOH).
 
-Every array has a leading batch axis B. `MujocoPlant` is the only code that touches MuJoCo per tick
-(reset / read / apply / advance); a later `mujoco.batch.Batch` plant with B simulations implements the
-same four methods and `run_loop` drives it unchanged.
+Every array has a leading batch axis B. `MujocoPlant` is the only Python code that touches MuJoCo per
+tick (reset / read / apply / advance); a `mujoco.batch.Batch` plant with B simulations implements the
+same four methods and `run_loop` drives it unchanged. The compiled bench loop (sims/engine/bench_tick.py)
+runs these same ticks, the same calls, from compiled code; `simulate`'s `engine` chooses (`ENGINES`).
 
 Run timing: ticks k = 0 … n−1 at t_k = (k − n_settle)·dt, i.e. from −settle_s (rounded to whole ticks,
 so that one tick falls on t = 0 exactly) to duration_s (exclusive), with the references at their means
