@@ -200,7 +200,7 @@ def run(plant: MujocoPlant, controller: BacksteppingController, sensors: SensorS
             done, failed = ticks(start, stop, first, mj, gather, sense, table, (constants, state),
                                  (*fault_args, fault_inputs), guard.fast_args, rows, scratch)
             first = False
-            if failed:  # today's diagnosis (raises SimulationDiverged), or the run goes on
+            if failed:  # the Python loop's diagnosis (raises SimulationDiverged), or the run goes on
                 guard.check(float(times[done]) + dt_tick)
                 done += 1
             start = done
