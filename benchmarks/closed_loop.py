@@ -85,7 +85,7 @@ def main() -> None:
 
     c = closed_loop(args.duration, overrides=tuple(args.overrides))
     scenario, result, run, n_ticks = c["scenario"], c["result"], c["run"], c["n_ticks"]
-    print(f"paper-fig4 {' '.join(args.overrides)}, {args.duration:g} s (+{scenario.settle_s:g} s settling), {run['integrator']} "
+    print(f"paper-fig4{''.join(' ' + o for o in args.overrides)}, {args.duration:g} s (+{scenario.settle_s:g} s settling), {run['integrator']} "
           f"timestep {run['physics_timestep_s']:g} s, {run['physics_steps_per_tick']} steps per "
           f"{1e3 / run['control_rate_hz']:g} ms tick, {n_ticks} ticks"
           f"   (force error {result.metrics['force_rms_error_pct']:.3g} %, passed={result.passed})")
