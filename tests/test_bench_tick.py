@@ -1,5 +1,5 @@
 """The compiled bench loop (sims/engine/bench_tick.py) against `run_loop`: the same traces and metrics bit
-for bit (paper-fig4 realistic and ideal, RK4's staging, faults), the same poses, progress, divergence
+for bit (paper-fig4 realistic and ideal, RK4's staging, a pneumatic line, faults), the same poses, progress, divergence
 diagnosis and controller state; and the dispatch of `engine`."""
 
 from __future__ import annotations
@@ -46,6 +46,12 @@ def test_rk4_staging_of_four_steps_per_tick_is_the_same():
     s = load_scenario("paper-fig4", ["world=ideal", "physics.integrator=RK4", "physics.act_integrator=mujoco",
                                      "physics.timestep_s=1.25e-4"])
     assert_same_run(dataclasses.replace(s, duration_s=0.3, settle_s=0.05, transient_s=0.1, checks=()))
+
+
+def test_a_line_and_the_line_aware_controller_are_the_same():
+    s = load_scenario("paper-fig4", ["plant.line_length=0.3", "plant.line_diameter=0.004"])
+    assert s.controller.make_options["line_length_m"] == 0.3  # the controller knows the line (control/line.py)
+    assert_same_run(dataclasses.replace(s, duration_s=0.4, settle_s=0.05, transient_s=0.1, checks=()))
 
 
 def test_a_bench_run_with_every_fault_kind_is_the_same():
