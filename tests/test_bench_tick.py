@@ -73,8 +73,8 @@ def test_poses_progress_and_the_controller_state_are_the_same():
     for field in ("times_s", "xpos", "xquat", "tendon_points", "tendon_npoints", "tendon_obj"):
         np.testing.assert_array_equal(getattr(a.poses.poses(), field), getattr(b.poses.poses(), field))
     assert len(a.poses.poses().times_s) == len(b.poses.poses().times_s) > 1
-    np.testing.assert_array_equal(a.recording.plant, b.recording.plant)
-    assert a.recording.plant_time_error_s == b.recording.plant_time_error_s
+    np.testing.assert_array_equal(a.ticks.plant, b.ticks.plant)
+    assert a.ticks.plant_time_error_s == b.ticks.plant_time_error_s
     for x, y in zip(ca.kernel_arguments()[1], cb.kernel_arguments()[1]):  # integrator, observer, predictor
         np.testing.assert_array_equal(x, y)
     n = len(a.refs.times_s)

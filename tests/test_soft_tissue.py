@@ -74,7 +74,7 @@ def test_a_compliant_cuffs_static_stiffness_matches_its_parameters(force_n):
 def test_the_tremor_loop_with_compliant_cuffs_is_stable_and_measures_the_bones(overrides):
     s = load_scenario("tremor-severe", SHORT + ["cuffs.compliant=true", *overrides])
     sim = simulate(s)
-    rec = sim.recording
+    rec = sim.ticks
     assert not rec.unstable and np.all(np.isfinite(rec.plant))
     m = sim.model
     wrist = m.joint("wrist")

@@ -140,7 +140,7 @@ def _run(scenario, out_dir, controller, sensors, callback, progress, baseline, r
     traces = simulation_traces(sim)
     if recording is not None:  # the writer logs and saves while we compute metrics and write traces.csv
         recording.hand_over(sim.model, traces, sim.poses, baseline=base_traces, metrics_to_follow=True)
-    metrics = run_metrics(traces, scenario, stable=not sim.recording.unstable, baseline_traces=base_traces,
+    metrics = run_metrics(traces, scenario, stable=not sim.ticks.unstable, baseline_traces=base_traces,
                           baseline_source=base_source,
                           baseline_metrics=None if base_result is None else base_result.metrics,
                           observer=sim_observer(sim))

@@ -322,7 +322,7 @@ def run_batch(scenarios: Sequence[Scenario], *, nthread: int = 0, baselines: dic
             from orthosim.sims.output.traces import Traces
 
             base, source = Traces.read_csv(f"{s.baseline}/traces.csv"), str(s.baseline)
-        metrics = run_metrics(traces, s, stable=not sim.recording.unstable, baseline_traces=base,
+        metrics = run_metrics(traces, s, stable=not sim.ticks.unstable, baseline_traces=base,
                               baseline_source=source, observer=sim_observer(sim))
         results.append((traces, metrics))
     return results

@@ -1,12 +1,12 @@
 """The bench closed loop compiled: `loop.run_loop`'s ticks in one numba loop around MuJoCo's C step.
 
-`run` is `run_loop` (same arguments, the same `Recording`, bit for bit) for the runs `unsupported`
+`run` is `run_loop` (same arguments, the same `TickLog`, bit for bit) for the runs `unsupported`
 accepts: one bench `MujocoPlant`, the backstepping controller, a `SensorSuite`, the orthosis on (faults
 and recordings included). `loop.simulate` dispatches (`engine="auto"`: here when supported, else
 `run_loop`; docs/running.md, "The loop"). A tick is the same sequence of the same kernels as in
 `run_loop`, each stage one compiled call on arrays the objects hand out (their `kernel_arguments`):
 
-1. read: `loop._gather_state` from MjData's arrays into the recording's plant row, `mj_getState` for
+1. read: `loop._gather_state` from MjData's arrays into the tick log's plant row, `mj_getState` for
    data.time;
 2. sensors: the pressure offset and drift (`sensors.pressure_bias`), `sensors._measure_kernel` on the
    tick's row of the noise table (the run's noise drawn before the loop from the suite's own stream, as
@@ -14,8 +14,8 @@ and recordings included). `loop.simulate` dispatches (`engine="auto"`: here when
 3. faults: the plant's fault inputs on the ticks they change, the sensor faults
    (`fault_ticks.sensor_faults`);
 4. controller: the backstepping tick kernel (`backstepping._STEP_KERNELS`) on the reference table's
-   row k; its output lands in the recording D = `delay_ticks` rows later (`loop.CommandDelay`'s queue:
-   the rows before the first hold 0, NaN, False, as a fresh `Recording` does);
+   row k; its output lands in the tick log D = `delay_ticks` rows later (`loop.CommandDelay`'s queue:
+   the rows before the first hold 0, NaN, False, as a fresh `TickLog` does);
 5. faults: a stuck valve on row k's command (`fault_ticks.command_faults`);
 6. apply: row k's valve commands and the load command into data.ctrl;
 7. step: `MujocoPlant.advance`'s staging (mj_step2, mj_step × (N − 1), mj_step1; with RK4 mj_step × N,
@@ -46,7 +46,7 @@ from orthosim.control.backstepping import _STEP_KERNELS, BacksteppingController
 from orthosim.control.sensors import SensorSuite, _measure_kernel, pressure_bias
 from orthosim.sims.engine import loop as _loop
 from orthosim.sims.engine import mujoco_c as _mujoco_c
-from orthosim.sims.engine.loop import (_SINGLE_STAGE, MujocoPlant, Recording, _finish, _gather_state, _guard_ok,
+from orthosim.sims.engine.loop import (_SINGLE_STAGE, MujocoPlant, TickLog, _finish, _gather_state, _guard_ok,
                                        make_guard)
 from orthosim.sims.input import fault_ticks as _fault_ticks
 from orthosim.sims.input.fault_ticks import command_faults, sensor_faults
@@ -166,11 +166,11 @@ _TICKS = (_make_ticks(_DIGEST, False), _make_ticks(_DIGEST, True))
 
 def run(plant: MujocoPlant, controller: BacksteppingController, sensors: SensorSuite, refs, nstep: int, *,
         load_commands: np.ndarray | None = None, progress=None, sampler=None, faults=None,
-        delay_ticks: int = 0) -> Recording:
+        delay_ticks: int = 0) -> TickLog:
     """`loop.run_loop` compiled, for what `unsupported` accepts (the plant reset, the controller too)."""
     m, d = plant.model, plant.data
     n = len(refs.times_s)
-    rec = Recording(n, 1)
+    rec = TickLog(n, 1)
     guard, guard_every, dt_tick = make_guard(plant, nstep)
     times = refs.times_s
     constants, state, diag = controller.kernel_arguments()

@@ -441,10 +441,10 @@ class MujocoPlant:
 
 
 # ----------------------------------------------------------------------------------------------------
-# Recording
+# The tick log
 
 
-class Recording:
+class TickLog:
     """Preallocated per-tick arrays, batch-leading after the tick axis: (T, B) or (T, B, 2). The plant's
     fields are views of one packed (T, B, PLANT_WIDTH) array, so a PlantState records in one copy."""
 
@@ -478,7 +478,7 @@ class Recording:
 # The loop
 
 
-def _finish(rec: Recording, refs: ReferenceTable, plant, progress) -> None:
+def _finish(rec: TickLog, refs: ReferenceTable, plant, progress) -> None:
     """After a loop: the last progress call, tick times made exact (data.time accumulates rounding,
     ~1e-13 s; the largest drift is kept in `plant_time_error_s`) and the plant's instability flag."""
     n = len(refs.times_s)
@@ -510,7 +510,7 @@ class CommandDelay:
 
 
 class _Ticks:
-    """What both loops share around their control law: the recording, the tick times, the vent output,
+    """What both loops share around their control law: the tick log, the tick times, the vent output,
     `read(k)` (the plant's state at tick k, shown to the pose sampler), `end(k)` (N physics steps, the
     guard, progress) and `delayed(step)` (the controller's step behind `delay_ticks` of transport delay)."""
 
@@ -518,7 +518,7 @@ class _Ticks:
         self.n = n = len(refs.times_s)
         b = plant.batch_size
         self.delay_ticks = delay_ticks
-        self.rec = Recording(n, b)
+        self.rec = TickLog(n, b)
         self.vent_out = ControlOutput(np.full((b, 2), VENT_COMMAND), np.full((b, 2), np.nan), np.zeros(b, bool))
         self.times = refs.times_s.tolist()
         self._plant, self._read, self._advance, self._nstep = plant, plant.read, plant.advance, nstep
@@ -550,7 +550,7 @@ class _Ticks:
 def run_loop(plant, controller, sensors, refs: ReferenceTable, nstep: int, *, vent: bool = False,
              load_commands: np.ndarray | None = None,
              progress: Callable[[int, int], None] | None = None, sampler=None, faults=None,
-             delay_ticks: int = 0) -> Recording:
+             delay_ticks: int = 0) -> TickLog:
     """Drive `plant` for len(refs.times_s) control ticks of `nstep` physics steps each.
 
     `controller.step(Measurement, Reference) -> ControlOutput` and `sensors.measure(time_s, pressure
@@ -637,9 +637,9 @@ def desired_mean_pressures(params: PneumaticParams, force_n: float, stiffness_n_
 
 @dataclass
 class Simulation:
-    """What `simulate` produced: the recording plus what is needed to derive traces from it."""
+    """What `simulate` produced: the tick log plus what is needed to derive traces from it."""
 
-    recording: Recording
+    ticks: TickLog
     refs: ReferenceTable
     params: PneumaticParams
     model: mujoco.MjModel
@@ -956,7 +956,7 @@ def run_tremor_loop(plant: ForearmPlant, controller, sensors, estimator, suppres
 
     With `vent` the valves get −1 and no controller or strategy runs, but sensors and estimator still do
     (the estimator's open-loop behaviour is then in the recording). `delay_ticks` as in `run_loop`.
-    Returns (Recording, estimate arrays (T, B) ×4: measured wrist angle, tremor, frequency, amplitude)."""
+    Returns (TickLog, estimate arrays (T, B) ×4: measured wrist angle, tremor, frequency, amplitude)."""
     ticks = _Ticks(plant, refs, nstep, progress, sampler, delay_ticks)
     rec, times, vent_out = ticks.rec, ticks.times, ticks.vent_out
     est_x, est_f, est_a, wrist_meas = (np.full((ticks.n, plant.batch_size), np.nan) for _ in range(4))
@@ -1067,5 +1067,5 @@ def _check_load_range(scenario: Scenario, params: PneumaticParams) -> None:
 
 
 __all__ = ["CommandDelay", "Guard", "SimulationDiverged", "make_guard", "ArmGeometry", "ForearmPlant", "WearerRun", "make_wearer", "run_tremor_loop", "simulate_wearer",
-           "wearer_columns", "MujocoPlant", "PlantState", "Recording", "RunError", "Simulation", "build_model",
+           "wearer_columns", "MujocoPlant", "PlantState", "TickLog", "RunError", "Simulation", "build_model",
            "desired_mean_pressures", "orthosis_geometry", "run_delay_ticks", "run_loop", "simulate", "steps_per_tick", "tick_times"]

@@ -89,7 +89,7 @@ class Traces:
 
 def from_simulation(sim, index: int = 0) -> Traces:
     """Traces of simulation `index` of a batch (`loop.Simulation`), contract columns first."""
-    rec, refs, params = sim.recording, sim.refs, sim.params
+    rec, refs, params = sim.ticks, sim.refs, sim.params
     b = index
     p = rec.pressure_pa[:, b]
     xp = rec.piston_position_m[:, b]

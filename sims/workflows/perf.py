@@ -149,7 +149,7 @@ def replayed_physics(sim) -> float:
     make the plugin's chamber integration work as hard as in the run (constant commands let it coast)."""
     from orthosim.sims.engine import loop, mujoco_c
 
-    rec, refs = sim.recording, sim.refs
+    rec, refs = sim.ticks, sim.refs
     plant = loop.MujocoPlant(sim.model)
     plant.reset(float(refs.times_s[0]), rec.pressure_pa[0] - plant.atm_pa, refs.load_position_m[0])
     idx, columns = list(plant.chambers), [rec.valve_command[:, 0, 0], rec.valve_command[:, 0, 1]]
@@ -389,7 +389,7 @@ def simulate_seeds(duration_s: float, timestep_s: float | None, seeds: tuple[int
 
     base, model, *_ = _cached_setup(duration_s, timestep_s)
     sims = simulate_batch([dataclasses.replace(base, seed=s) for s in seeds], nthread=1, model=model)
-    return sum(bool(s.recording.unstable) for s in sims)
+    return sum(bool(s.ticks.unstable) for s in sims)
 
 
 def _pid_after(wait_s: float) -> int:
