@@ -22,7 +22,14 @@ damping that the wrist should feel must therefore be *commanded as force*:
 * `cancel+stiffness` — the sum of both forces; Kd from the profile.
 * `torque`, `torque+stiffness` — the force of the tremor-torque canceller
   (`orthosim.control.torque_observer`, passed in as `feedforward_n`), alone or plus the profile's spring
-  and damper; Kd as for `cancel` / `cancel+stiffness`.
+  and damper; Kd as for `cancel` / `cancel+stiffness`, with the softest spring's hand-over (`handover_n`).
+
+The softest air spring at a force puts the lower chamber on its floor Pmin, and at each force reversal the
+floor passes from one chamber to the other: a corner in the desired pressures (eq. 17), where one chamber
+must stop exhausting and the other start filling at once, which a valve with a spool lag and a dead zone
+cannot follow. With `handover_n` = w > 0 the floor max(Ab·Pmin, Aa·Pmin − G) of chamber b's force is the
+hyperbola ½(fb + fa + √((fa − fb)² + w²)): smooth, both chambers w/2 of chamber force above their floors
+at the reversal, within w²/(4|fa − fb|) of the corner away from it.
 
 Rates are differences over `rate_ticks` ticks, (y_k − y_{k−N})/(N·dt): the estimators update their model
 every `decimation` (4) ticks and evaluate it ahead in between, so their output carries a small step every
@@ -133,15 +140,27 @@ class CancelGains:
                            _finite("stiffness_n_per_mm", self.stiffness_n_per_mm, 0.0, 100.0))
 
 
-def _reach_constants(params: PneumaticParams, margin_pa: float) -> np.ndarray:
-    """The constants of `_reachable_one`: L/2, La, Lb, Patm·Ar, the force box [Gmin, Gmax] and the bounds
-    of the chamber forces Ab·Pmin, Aa·Pmin, Ab·Pmax, Aa·Pmax (Pmin = Patm + margin, Pmax = Psupply − margin)."""
+def _reach_constants(params: PneumaticParams, margin_pa: float, handover_n: float = 0.0) -> np.ndarray:
+    """The constants of `_reachable_one`: L/2, La, Lb, Patm·Ar, the force box [Gmin, Gmax], the bounds
+    of the chamber forces Ab·Pmin, Aa·Pmin, Ab·Pmax, Aa·Pmax (Pmin = Patm + margin, Pmax = Psupply − margin)
+    and the hand-over width (N)."""
     cyl, sup = params.cylinder, params.supply
     aa, ab = cyl.area_a_m2, cyl.area_b_m2
     p_min, p_max = sup.atm_pressure + margin_pa, sup.supply_pressure - margin_pa
     return np.array([cyl.stroke / 2, cyl.length_a_m, cyl.length_b_m, sup.atm_pressure * cyl.area_rod_m2,
                      aa * p_min - ab * p_max, aa * p_max - ab * p_min, ab * p_min, aa * p_min, ab * p_max,
-                     aa * p_max])
+                     aa * p_max, handover_n])
+
+
+@_k.jit
+def _handover_floor(floor_b, floor_a, width_n):
+    """The lowest qb on the force line: max(Ab·Pmin, Aa·Pmin − G), the floor passing from chamber b to
+    chamber a as G rises, rounded over `width_n` of chamber force by the hyperbola
+    ½(fb + fa + √((fa − fb)² + w²)) (each chamber w/2 above its floor where they cross; w = 0: the max)."""
+    if width_n == 0.0:
+        return np.maximum(floor_b, floor_a)
+    d = floor_a - floor_b
+    return 0.5 * (floor_b + floor_a + np.sqrt(d * d + width_n * width_n))
 
 
 @_k.jit
@@ -152,7 +171,8 @@ def _reachable_one(c, force_n, xp_m):
     la = c[1] + x
     lb = c[2] - x
     g = np.minimum(np.maximum(force_n + c[3], c[4]), c[5])  # G = Fd + Patm·Ar, clipped to the box (eq. 5)
-    lo = np.maximum(c[6], c[7] - g)  # qb on the force line qa = qb + G with both pressures in the box
+    # qb on the force line qa = qb + G (eq. 5) with both pressures in the box
+    lo = _handover_floor(c[6], c[7] - g, c[10])
     hi = np.minimum(c[8], c[9] - g)
     return (lo + g) / la + lo / lb, (hi + g) / la + hi / lb  # eq. 10: K = qa/la + qb/lb
 
@@ -163,11 +183,14 @@ def _reachable_loop(c, force_n, xp_m, k_min, k_max):
         k_min[i], k_max[i] = _reachable_one(c, force_n[i], xp_m[i])
 
 
-def reachable_stiffness(params: PneumaticParams, force_n, xp_m, margin_pa: float = 0.0):
+def reachable_stiffness(params: PneumaticParams, force_n, xp_m, margin_pa: float = 0.0, handover_n: float = 0.0):
     """(Kmin, Kmax) in N/m: the air-spring stiffness (eq. 10) the chambers can hold at force Fd and
     piston position xp, with both pressures inside [Patm + margin, Psupply − margin]; the force is first
-    clipped to what the box can make (as eq. 17's projection does). Arrays broadcast."""
-    return _k.broadcast_call(_reachable_loop, (_reach_constants(params, margin_pa),), 2, force_n, xp_m)
+    clipped to what the box can make (as eq. 17's projection does). With `handover_n` > 0, Kmin is the
+    softest spring whose lower pressure passes from one chamber's floor to the other's smoothly
+    (`_handover_floor`). Arrays broadcast."""
+    return _k.broadcast_call(_reachable_loop, (_reach_constants(params, margin_pa, handover_n),), 2, force_n,
+                             xp_m)
 
 
 def _butterworth2(cutoff_hz: float, dt_s: float, highpass: bool) -> tuple[float, ...]:
@@ -293,7 +316,7 @@ class Suppressor:
 
     def __init__(self, strategy: str, params: PneumaticParams, dt_s: float, batch_size: int = 1, *,
                  profile: StiffnessProfile | None = None, cancel: CancelGains | None = None,
-                 rate_ticks: int = 4, margin_pa: float = 0.0):
+                 rate_ticks: int = 4, margin_pa: float = 0.0, handover_n: float = 0.0):
         if strategy not in STRATEGIES:
             raise ValueError(f"strategy '{strategy}': expected one of {', '.join(STRATEGIES)}")
         self.strategy = strategy
@@ -315,7 +338,9 @@ class Suppressor:
         self.rate_ticks = rate_ticks
         self._span_s = rate_ticks * dt_s
         self.margin_pa = margin_pa
-        self._reach = _reach_constants(params, margin_pa)
+        if not (math.isfinite(handover_n) and handover_n >= 0):
+            raise ValueError(f"handover_n = {handover_n!r}: expected a finite width >= 0 (N)")
+        self._reach = _reach_constants(params, margin_pa, handover_n)
         # HP(x) = x − x_vol and HP(v̂) = v̂ − v_vol share the high-pass; v_vol (the schedule's voluntary
         # speed) is the low-pass; each a (5,) tuple, or (B, 5) with per-member cutoffs
         self._sections = tuple(_each(lambda f, hp=hp: _butterworth2(f, dt_s, hp), self._g["lowpass_hz"])

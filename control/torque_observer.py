@@ -91,6 +91,9 @@ class TorqueOptions:
     max_force_n: float = 25.0
     stiffness_n_per_mm: float = 0.0  # Kd (0: the softest air spring inside the pressure margin)
     pressure_margin_pa: float = 20e3  # both chambers kept this far above atmosphere and below supply
+    # the softest spring's floor passes between the chambers at each force reversal, rounded over this much
+    # chamber force: both chambers handover_width_n/2 above it at the reversal (0: a corner), N
+    handover_width_n: float = 4.0
     # the wrist's impedance before identification: a population prior (docs/tremor.md)
     wrist_inertia_kg_m2: float = 3.0e-3
     wrist_damping_nm_s_rad: float = 0.06
@@ -126,7 +129,8 @@ class TorqueOptions:
                             nonnegative=("harmonic_noise_per_sqrt_s", "harmonic_noise_floor_nm", "harmonic_rate_noise",
                                          "bias_noise_nm", "velocity_noise_rad_s", "learning_rate", "gain",
                                          "command_lowpass_hz", "command_highpass_hz", "stiffness_n_per_mm",
-                                         "pressure_margin_pa", "wrist_damping_nm_s_rad", "wrist_stiffness_nm_rad",
+                                         "pressure_margin_pa", "handover_width_n", "wrist_damping_nm_s_rad",
+                                         "wrist_stiffness_nm_rad",
                                          "interface_stiffness_nm_rad", "interface_damping_nm_s_rad", "interface_uncertainty",
                                          "max_interface_ratio", "saturation_stop_fraction"),
                             integers=(("harmonics", 1, _MAX_HARMONICS), ("highpass_order", 2, 4)))
@@ -157,11 +161,13 @@ class TorqueOptions:
                                      self.identify_max_leak, self.identify_settle_hz,
                                      self.identify_settle_max_s)
 
-    def suppressor_gains(self) -> tuple[CancelGains, float]:
+    def suppressor_gains(self) -> tuple[CancelGains, float, float]:
         """What the `Suppressor` of a torque strategy takes from these options: the force bound and the
-        air-spring level (as `CancelGains`, no damping of its own) and the pressure margin (Pa)."""
+        air-spring level (as `CancelGains`, no damping of its own), the pressure margin (Pa) and the
+        hand-over width (N)."""
         return (CancelGains(damping_n_s_per_m=0.0, max_force_n=self.max_force_n,
-                            stiffness_n_per_mm=self.stiffness_n_per_mm), self.pressure_margin_pa)
+                            stiffness_n_per_mm=self.stiffness_n_per_mm), self.pressure_margin_pa,
+                self.handover_width_n)
 
     @property
     def wrist_prior(self) -> "WristModel":

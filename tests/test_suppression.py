@@ -47,6 +47,39 @@ def test_reachable_stiffness_matches_the_pressure_box():
             assert bool(np.asarray(below.clipped))
 
 
+def test_the_softest_spring_hands_the_floor_over_between_the_chambers_smoothly():
+    """The softest spring at each force, through eq. 17: without a hand-over width the lower chamber sits
+    on its floor and the floor changes chamber at the force reversal (a corner); with width w both
+    chambers stay above their floors with (Aa·ΔPa)(Ab·ΔPb) = w²/4, the hyperbola, and the pressures' slope
+    in the force is continuous."""
+    margin, width, x = 20e3, 4.0, 0.003
+    p_min = PARAMS.supply.atm_pressure + margin
+    aa, ab = PARAMS.cylinder.area_a_m2, PARAMS.cylinder.area_b_m2
+    f = np.linspace(-8.0, 8.0, 3201)
+    slopes = {}
+    for w in (0.0, width):
+        k_lo, k_hi = reachable_stiffness(PARAMS, f, x, margin, w)
+        assert np.all(k_lo < k_hi)
+        d = desired_pressures(PARAMS, f, k_lo * (1 + 1e-9), x)
+        p = np.asarray(d.pressure_pa)
+        assert not np.any(d.clipped)
+        assert force(PARAMS, p[:, 0], p[:, 1]) == pytest.approx(f, abs=1e-6)
+        over_a, over_b = aa * (p[:, 0] - p_min), ab * (p[:, 1] - p_min)  # chamber force above the floor, N
+        assert np.all(over_a > -1e-6) and np.all(over_b > -1e-6)
+        if w == 0.0:
+            assert np.max(np.minimum(over_a, over_b)) < 1e-6  # one chamber on its floor throughout
+        else:
+            assert over_a * over_b == pytest.approx(w * w / 4, rel=1e-5)
+            assert np.min(np.maximum(over_a, over_b)) == pytest.approx(w / 2, rel=1e-3)  # at the reversal
+        slopes[w] = np.diff(p[:, 0]) / np.diff(f)
+    # the corner: chamber a's slope jumps from 0 to 1/Aa within one force step; the hyperbola turns over ≈ w
+    def turn(slope):
+        return np.max(np.abs(slope[2:] - slope[:-2]))  # across the step on each side
+
+    assert turn(slopes[0.0]) == pytest.approx(1 / aa, rel=1e-6)
+    assert turn(slopes[width]) < 0.01 / aa
+
+
 def test_cancel_is_a_damper_on_the_estimated_tremor():
     c = 400.0
     sup = Suppressor("cancel", PARAMS, DT, cancel=CancelGains(damping_n_s_per_m=c, max_force_n=50.0))
@@ -165,3 +198,9 @@ def test_profile_validation_names_the_field(kwargs, named):
 def test_unknown_strategy_is_rejected():
     with pytest.raises(ValueError, match="strategy"):
         Suppressor("brace", PARAMS, DT)
+
+
+@pytest.mark.parametrize("width", [-1.0, math.inf, math.nan])
+def test_a_bad_hand_over_width_is_rejected(width):
+    with pytest.raises(ValueError, match="handover_n"):
+        Suppressor("torque", PARAMS, DT, handover_n=width)

@@ -244,10 +244,24 @@ def test_signal_response_is_the_low_pass(params):
                                           ("learning_rate", 1.5), ("gain", 3.0), ("max_frequency_hz", 2.0),
                                           ("wrist_inertia_kg_m2", -1.0), ("bias_reference_nm", 0.0),
                                           ("saturation_stop_fraction", 1.5), ("saturation_stop_fraction", -0.1),
-                                          ("highpass_order", 3), ("highpass_order", 6)])
+                                          ("highpass_order", 3), ("highpass_order", 6),
+                                          ("handover_width_n", -1.0)])
 def test_bad_options_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         TorqueOptions(**{field: value})
+
+
+def test_the_hand_over_between_the_chambers_makes_the_force_track_its_demand():
+    """tremor-severe (realistic world), 3 s: with the softest spring's floor passing from one chamber to the
+    other at a corner, the valves cannot stop one chamber and start the other at each force reversal and
+    the force misses its demand there; the hand-over (the default width) rounds the corner."""
+    error = {}
+    for width in (0.0, TorqueOptions.handover_width_n):
+        overrides = ["duration_s=3.0", f"orthosis.torque.handover_width_n={width}"]
+        error[width] = run_scenario("tremor-severe", overrides=overrides, rrd=False,
+                                    baseline="none").metrics["force_tracking_error_pct"]
+    assert error[TorqueOptions.handover_width_n] < 3.0  # measured 2.76 %
+    assert error[TorqueOptions.handover_width_n] < 0.8 * error[0.0]  # measured 3.94 %
 
 
 def test_torque_strategy_suppresses_tremor_on_the_forearm():

@@ -196,11 +196,11 @@ def _estimator_and_suppressor(scenarios: list[Scenario], params: PneumaticParams
             input_response=None if canceller is None else canceller.signal_response)
     except (TypeError, ValueError) as exc:
         raise ScenarioError("orthosis.estimator", message=f"orthosis.estimator: {exc}") from None
-    cancel, margin = (([s.cancel or CancelGains() for s in scenarios], 0.0) if canceller is None
-                      else canceller.options.suppressor_gains())
+    cancel, margin, handover = (([s.cancel or CancelGains() for s in scenarios], 0.0, 0.0) if canceller is None
+                                else canceller.options.suppressor_gains())
     try:
         suppressor = Suppressor(s0.strategy, params, dt, b, profile=[s.profile or StiffnessProfile() for s in scenarios],
-                                cancel=cancel, margin_pa=margin)
+                                cancel=cancel, margin_pa=margin, handover_n=handover)
     except (TypeError, ValueError) as exc:
         raise ScenarioError("orthosis", message=f"orthosis: {exc}") from None
     suppressor.canceller = canceller
