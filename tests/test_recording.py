@@ -480,6 +480,21 @@ def test_blueprint_is_embedded_with_3d_view_and_panels(all_geoms_recording):
     assert not any(n.startswith("Tremor estimator") for n in names)
 
 
+@pytest.mark.parametrize("wearer", [False, True], ids=["bench", "wearer"])
+def test_the_tremor_panel_and_the_voluntary_target_are_a_wearer_runs(all_geoms_model, tmp_path, wearer):
+    """The bench's traces carry the contract's tremor torque and voluntary target as zeros: logged, but the
+    tremor panel is not in the layout and the target is hidden; a run with a wearer shows both."""
+    t = np.arange(10) * 1e-3
+    traces = {"time_s": t, "joint_angle_rad": t, "voluntary_target_rad": 0 * t, "load_command_m": t,
+              "tremor_torque_nm": 0 * t} | ({R.WEARER_COLUMN: t} if wearer else {})
+    path = R.write_recording(tmp_path / "r.rrd", all_geoms_model, traces, scenario_name="s", seed=0)
+    names = blueprint_view_names(path)
+    assert any(n.startswith("Tremor torque") for n in names) == wearer
+    rb = Readback(path)
+    assert "/signals/tremor" in rb.entities()
+    assert list(rb.static("/signals/joint", "SeriesLines:visible_series")) == [True, wearer, not wearer]
+
+
 def test_missing_optional_columns_give_no_series_and_extras_go_to_other(all_geoms_model, tmp_path):
     t = np.arange(10) * 1e-3
     traces = {"time_s": t, "force_n": t, "clipped": (t > 0.005).astype(float),

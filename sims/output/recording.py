@@ -500,6 +500,11 @@ class Series:
     width: float = 1.5
     visible: bool = True
     hidden_with: str | None = None  # logged hidden (visible_series false) when the traces have this column
+    shown_with: str | None = None  # … and unless they have this one
+
+    def shown(self, columns) -> bool:
+        return self.visible and self.hidden_with not in columns and (self.shown_with is None
+                                                                     or self.shown_with in columns)
 
 
 @dataclass(frozen=True)
@@ -508,6 +513,12 @@ class Panel:
     title: str  # may contain {joint_unit}
     series: tuple[tuple[str, Series], ...]  # (entity name, series)
     step: bool = False  # step interpolation (flags)
+    shown_with: str | None = None  # in the blueprint only when the traces have this column
+
+
+#: The column only a run with a wearer has (the wrist angle the orthosis reconstructs): the tremor's
+#: panel and the voluntary target are not drawn for the bench, whose traces hold zeros there.
+WEARER_COLUMN = "wrist_angle_measured_rad"
 
 
 _RED, _RED_L = (220, 50, 40), (245, 150, 130)
@@ -540,11 +551,9 @@ PANELS: tuple[Panel, ...] = (
     )),
     Panel("joint", "Joint: angle vs voluntary target ({joint_unit})", (
         ("angle", Series("joint_angle_rad", "joint angle", _BLACK, 2.0)),
-        ("target", Series("voluntary_target_rad", "voluntary target", _GREEN, 1.5)),
-        # the bench's load servo (m); a run with a wearer (it has a measured wrist angle) has none: its
-        # column holds zeros
-        ("load_command", Series("load_command_m", "load servo target", _GREY, 1.0,
-                                hidden_with="wrist_angle_measured_rad")),
+        ("target", Series("voluntary_target_rad", "voluntary target", _GREEN, 1.5, shown_with=WEARER_COLUMN)),
+        # the bench's load servo (m); a run with a wearer has none: its column holds zeros
+        ("load_command", Series("load_command_m", "load servo target", _GREY, 1.0, hidden_with=WEARER_COLUMN)),
     )),
     Panel("piston", "Piston position (m from mid-stroke)", (
         ("position", Series("piston_position_m", "x_p actual", _BLACK, 2.0)),
@@ -553,7 +562,7 @@ PANELS: tuple[Panel, ...] = (
     Panel("tremor", "Tremor torque (N·m)", (
         ("torque", Series("tremor_torque_nm", "tremor torque", _PURPLE, 1.5)),
         ("observer", Series("tremor_torque_estimate_nm", "observer's estimate (torque strategies)", _ORANGE, 1.0)),
-    )),
+    ), shown_with=WEARER_COLUMN),
     Panel("tremor_estimate", "Tremor estimator: frequency (Hz) and amplitude", (
         ("frequency_hz", Series("tremor_frequency_estimate_hz", "frequency estimate (Hz)", _ORANGE, 2.0)),
         ("frequency_true_hz", Series("tremor_frequency_hz", "frequency of the tremor (Hz)", _GREY, 1.0)),
@@ -650,7 +659,7 @@ def log_signals(rec, traces: Mapping[str, np.ndarray], *, times=None) -> list[st
         style = dict(names=[s.name for s in series])
         if panel is not None:
             style.update(colors=[s.color for s in series], widths=[s.width for s in series],
-                         visible_series=[s.visible and s.hidden_with not in cols for s in series],
+                         visible_series=[s.shown(cols) for s in series],
                          interpolation_mode="StepAfter" if panel.step else None)
             present.append(panel.key)
         rec.log(path, rr.SeriesLines(**style), static=True)
@@ -813,7 +822,8 @@ def write_recording(path: str | Path, model: mujoco.MjModel, traces: Any, poses:
     from orthosim.sims.output import recording_answer as A
 
     unit = joint_unit or joint_unit_of(model)
-    panels = [p.key for p in PANELS if any(s.column in cols for _, s in p.series)]
+    panels = [p.key for p in PANELS if any(s.column in cols for _, s in p.series)
+              and (p.shown_with is None or p.shown_with in cols)]
     tremor = baseline is not None and metrics is not None and A.has_tremor_motion(cols)
     baseline = A.baseline_columns(_columns(baseline)) if tremor else None
     name = f"{scenario_name} (seed {seed})" + ("" if index is None else f" #{index}")
