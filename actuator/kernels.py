@@ -130,12 +130,19 @@ def chamber_volume_rates(cyl, xp, xp_dot):
 
 
 @jit
+def _valve_area_terms(coeffs, z):
+    """Eq. 15's parts at s = |z| clipped to 1: (polynomial, ½(1 − tanh(g·s + h)), tanh(g·s + h), s)."""
+    a, b, c, d, f, g, h = coeffs
+    s = np.minimum(np.maximum(np.abs(z), 0.0), 1.0)
+    t = np.tanh(g * s + h)
+    return a + s * (b + s * (c + s * (d + s * f))), 0.5 * (1.0 - t), t, s
+
+
+@jit
 def unsigned_valve_area(coeffs, s):
     """Open-port area F(|s|) in m² (eq. 15), |s| clipped to 1."""
-    a, b, c, d, f, g, h = coeffs
-    s = np.minimum(np.maximum(np.abs(s), 0.0), 1.0)
-    poly = a + s * (b + s * (c + s * (d + s * f)))
-    return poly * (0.5 * (1.0 - np.tanh(g * s + h)))  # eq. 15
+    poly, gate, _, _ = _valve_area_terms(coeffs, s)
+    return poly * gate  # eq. 15
 
 
 @jit
@@ -145,15 +152,19 @@ def valve_area(coeffs, z):
 
 
 @jit
+def valve_area_and_derivative(coeffs, z):
+    """(Av(z), ∂Av/∂z) at one spool position from one tanh: `valve_area` and `valve_area_derivative`."""
+    poly, gate, t, s = _valve_area_terms(coeffs, z)
+    _, b, c, d, f, g, _ = coeffs
+    dpoly = b + s * (2.0 * c + s * (3.0 * d + s * 4.0 * f))
+    slope = dpoly * gate - poly * (0.5 * g * (1.0 - t * t))  # d/dz of eq. 15
+    return np.sign(z) * (poly * gate), (slope if np.abs(z) < 1.0 else 0.0)
+
+
+@jit
 def valve_area_derivative(coeffs, z):
     """∂Av/∂z in m² per unit z: F′(|z|) for |z| < 1 (even in z), 0 beyond."""
-    a, b, c, d, f, g, h = coeffs
-    s = np.abs(z)
-    poly = a + s * (b + s * (c + s * (d + s * f)))
-    dpoly = b + s * (2.0 * c + s * (3.0 * d + s * 4.0 * f))
-    t = np.tanh(g * s + h)
-    slope = dpoly * (0.5 * (1.0 - t)) - poly * (0.5 * g * (1.0 - t * t))
-    return slope if s < 1.0 else 0.0
+    return valve_area_and_derivative(coeffs, z)[1]
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -227,22 +238,6 @@ def flow_function_partials(flow, p_up, p_down):
 
 
 @jit
-def valve_mass_flow(supply, coeffs, flow, p_chamber, z):
-    """(ṁ into the chamber, ṁ drawn from the supply) in kg/s through one valve (eq. 13)."""
-    ps, patm = supply
-    p = np.maximum(p_chamber, 0.0)
-    port = ps if z > 0 else patm
-    inflow = port >= p
-    if inflow:
-        mu = flow_function(flow, port, p)
-    else:
-        mu = flow_function(flow, p, port)
-    area = np.abs(valve_area(coeffs, z))
-    mdot = area * mu if inflow else -area * mu  # eq. 13
-    return mdot, (mdot if z > 0 else 0.0)
-
-
-@jit
 def orifice_mass_flow(flow, port, p_chamber, area):
     """ṁ into the chamber in kg/s through an opening of `area` m² to a port at absolute pressure `port`
     (eq. 13 with a fixed area): a leak to the atmosphere, a vented chamber."""
@@ -250,6 +245,21 @@ def orifice_mass_flow(flow, port, p_chamber, area):
     if port >= p:
         return area * flow_function(flow, port, p)
     return -(area * flow_function(flow, p, port))
+
+
+@jit
+def spool_mass_flow(supply, flow, p_chamber, z, open_area):
+    """ṁ into the chamber in kg/s through the valve at spool z of open area |Av(z)| = `open_area` m²
+    (eq. 13): the supply port for z > 0, else the exhaust."""
+    ps, patm = supply
+    return orifice_mass_flow(flow, ps if z > 0 else patm, p_chamber, open_area)  # eq. 13
+
+
+@jit
+def valve_mass_flow(supply, coeffs, flow, p_chamber, z):
+    """(ṁ into the chamber, ṁ drawn from the supply) in kg/s through one valve (eq. 13)."""
+    mdot = spool_mass_flow(supply, flow, p_chamber, z, np.abs(valve_area(coeffs, z)))  # eq. 13
+    return mdot, (mdot if z > 0 else 0.0)
 
 
 @jit

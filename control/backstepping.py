@@ -318,7 +318,8 @@ def _make_step_kernel(digest: str, predict: bool):
                 beta = np.minimum(np.maximum(beta, -area_max), area_max)
                 # model pressure rate at the estimated spool (eq. 18), for ė1, µ̇ and ẇ
                 zc = z[b, c]
-                mdot, _ = _k.valve_mass_flow(supply, coeffs, flow, pc, zc)  # eq. 13
+                area_z, slope_z = _k.valve_area_and_derivative(coeffs, zc)  # eq. 15 and its derivative
+                mdot = _k.spool_mass_flow(supply, flow, pc, zc, np.abs(area_z))  # eq. 13
                 p_rate = _line.pressure_rate(rt, thermo, pc, vol_c, vol_d, mdot, line_vg)  # eq. 1, controller's α
                 e1_rate = p_rate - p_des_rate
                 s1_rate = e1_rate + lam * e1
@@ -329,8 +330,8 @@ def _make_step_kernel(digest: str, predict: bool):
                 if beta_limited:
                     beta_rate = 0.0  # eq. 32
                 # step 2: area error (eq. 25) and valve command (eq. 28)
-                e2 = area_error(_k.valve_area(coeffs, zc), beta)  # eq. 25
-                slope = floored_slope(_k.valve_area_derivative(coeffs, zc), zc, z_steep, slope_floor, end_floor)
+                e2 = area_error(area_z, beta)  # eq. 25
+                slope = floored_slope(slope_z, zc, z_steep, slope_floor, end_floor)
                 # behind a line the inner loop's rate η2/φ2 is scaled by V/(V + α·V_l/γ) (control/line.py)
                 uc = valve_command(zc, slope, beta_rate, e2, s1, mu, vol, rt, alpha, tau, eta_2 * (vol_c / vol),
                                    phi_2, w_cross)  # eq. 28

@@ -46,18 +46,6 @@ def ahead(value, rate, accel, span_s):
     return value + rate * span_s + 0.5 * accel * span_s * span_s, rate + accel * span_s
 
 
-@_k.jit
-def _chamber_rate(mc, chamber, p, z, x, xd, line_vg):
-    """Ṗ of one chamber (eq. 1, 3, 13–15) at pressure p, spool z, piston position x and velocity xd, behind
-    a line of V_l/γ = `line_vg` (0: none)."""
-    cyl, coeffs, flow, supply, rt, thermo = _k.unpack_constants(mc)
-    va, vb = _k.chamber_volumes(cyl, x)  # eq. 3
-    dva, dvb = _k.chamber_volume_rates(cyl, x, xd)
-    vol, vol_d = (va, dva) if chamber == 0 else (vb, dvb)
-    mdot, _ = _k.valve_mass_flow(supply, coeffs, flow, p, z)  # eq. 13–15
-    return _line.pressure_rate(rt, thermo, p, vol, vol_d, mdot, line_vg)  # eq. 1
-
-
 @functools.lru_cache(maxsize=16)
 def flow_slope_bound(params) -> float:
     """The largest |∂µ/∂Pu| and |∂µ/∂Pd| of eq. 14 over every pressure ratio, kg/(s·m²·Pa) (µ is
@@ -80,11 +68,26 @@ def _substeps(mc, chamber, x0, x1, xd, area_m2, flow_slope, dt_s):
 
 
 @_k.jit
-def _rate_at(mc, chamber, p, u, z_j, tau_s, x, xd, xdd, t_j, t_in, line_vg):
-    """Ṗ at time t_in into tick j (which starts t_j after now, spool z_j, held command u)."""
+def _tick_point(mc, chamber, u, z_j, tau_s, x, xd, xdd, t_j, t_in):
+    """What Ṗ depends on besides the pressure at time t_in into tick j (which starts t_j after now, spool
+    z_j, held command u): (spool, open area |Av|, V, V̇) of the chamber."""
+    cyl, coeffs = _k.unpack_constants(mc)[:2]
     z_t = u + (z_j - u) * np.exp(-t_in / tau_s)  # eq. 12, exact under ZOH
     x_t, xd_t = ahead(x, xd, xdd, t_j + t_in)
-    return _chamber_rate(mc, chamber, p, z_t, x_t, xd_t, line_vg)
+    va, vb = _k.chamber_volumes(cyl, x_t)  # eq. 3
+    dva, dvb = _k.chamber_volume_rates(cyl, x_t, xd_t)
+    vol, vol_d = (va, dva) if chamber == 0 else (vb, dvb)
+    return z_t, np.abs(_k.valve_area(coeffs, z_t)), vol, vol_d  # eq. 15
+
+
+@_k.jit
+def _rate(mc, point, p, line_vg):
+    """Ṗ of the chamber at pressure p and the `_tick_point` `point` (eq. 1, 13–14), behind a line of
+    V_l/γ = `line_vg` (0: none)."""
+    _, _, flow, supply, rt, thermo = _k.unpack_constants(mc)
+    z_t, open_area, vol, vol_d = point
+    mdot = _k.spool_mass_flow(supply, flow, p, z_t, open_area)  # eq. 13–14
+    return _line.pressure_rate(rt, thermo, p, vol, vol_d, mdot, line_vg)  # eq. 1
 
 
 @_k.jit
@@ -103,12 +106,20 @@ def predicted_pressure(mc, chamber, p, z_now, pending, decay, tau_s, dt_s, x, xd
         area = _k.unsigned_valve_area(coeffs, max(abs(z), abs(u)))  # the spool moves monotonically to u
         n = _substeps(mc, chamber, x0, x1, max(abs(xd0), abs(xd0 + xdd * dt_s)), area, flow_slope, dt_s)
         h = dt_s / n
+        # k2 and k3 share their time point, and a sub-step's end is the next one's start whenever
+        # s·h + h rounds to (s + 1)·h: each point's spool, area and volumes are evaluated once
+        t_end = 0.0
+        end = _tick_point(mc, chamber, u, z, tau_s, x, xd, xdd, t_j, t_end)
         for s in range(n):
             t0 = s * h
-            k1 = _rate_at(mc, chamber, p, u, z, tau_s, x, xd, xdd, t_j, t0, line_vg)
-            k2 = _rate_at(mc, chamber, p + 0.5 * h * k1, u, z, tau_s, x, xd, xdd, t_j, t0 + 0.5 * h, line_vg)
-            k3 = _rate_at(mc, chamber, p + 0.5 * h * k2, u, z, tau_s, x, xd, xdd, t_j, t0 + 0.5 * h, line_vg)
-            k4 = _rate_at(mc, chamber, p + h * k3, u, z, tau_s, x, xd, xdd, t_j, t0 + h, line_vg)
+            start = end if t0 == t_end else _tick_point(mc, chamber, u, z, tau_s, x, xd, xdd, t_j, t0)
+            mid = _tick_point(mc, chamber, u, z, tau_s, x, xd, xdd, t_j, t0 + 0.5 * h)
+            t_end = t0 + h
+            end = _tick_point(mc, chamber, u, z, tau_s, x, xd, xdd, t_j, t_end)
+            k1 = _rate(mc, start, p, line_vg)
+            k2 = _rate(mc, mid, p + 0.5 * h * k1, line_vg)
+            k3 = _rate(mc, mid, p + 0.5 * h * k2, line_vg)
+            k4 = _rate(mc, end, p + h * k3, line_vg)
             p = p + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)  # RK4
         z = spool_update(z, u, decay)  # eq. 12 at the tick's end
     return p
