@@ -40,6 +40,9 @@ from orthosim.actuator.params import REGULARISATION_RATIO
 #: Decorator of every compiled kernel of the project.
 jit = numba.njit(cache=True, error_model="numpy")
 
+#: `jit` for a kernel that its callers inline in numba's IR (see module docstring).
+jit_inline = numba.njit(cache=True, error_model="numpy", inline="always")
+
 #: A plain Python function (numpy arrays in, arrays out) that compiled kernels may also call on floats.
 jitable = register_jitable
 

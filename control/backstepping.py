@@ -132,7 +132,7 @@ def flow_branch(params: PneumaticParams, pressure_pa, requested_rate_pa_s, mu_fl
     return mu, dmu, np.asarray(floored) != 0
 
 
-@_k.jit
+@_k.jit_inline
 def flow_branch_one(supply, flow, sonic_flux_per_pa, pressure_pa, requested_rate_pa_s, mu_floor_fraction):
     """`flow_branch` for one chamber (floats): (µ, ∂µ/∂P, floored)."""
     ps, patm = supply

@@ -87,7 +87,7 @@ class DesiredPressureMap:
                                 np.asarray(force_clipped) != 0)
 
 
-@_k.jit
+@_k.jit_inline
 def desired_one(c, force_n, force_rate, force_accel, stiffness_n_m, stiffness_rate, stiffness_accel,
                 xp_m, xp_dot_m_s, xp_ddot_m_s2):
     """Eq. 17 with projection for one cylinder (floats; `c` = `DesiredPressureMap.constants`):

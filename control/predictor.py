@@ -60,14 +60,14 @@ def flow_slope_bound(params) -> float:
 def _substeps(mc, chamber, x0, x1, xd, area_m2, flow_slope, dt_s):
     """Sub-steps for one predicted tick, the piston from x0 to x1: |∂Ṗ/∂P|·h ≤ STABLE_STEP."""
     cyl, _, _, _, rt, thermo = _k.unpack_constants(mc)
-    v0, v1 = _k.chamber_volumes(cyl, x0), _k.chamber_volumes(cyl, x1)
-    vol = min(v0[chamber], v1[chamber])
+    (va0, vb0), (va1, vb1) = _k.chamber_volumes(cyl, x0), _k.chamber_volumes(cyl, x1)
+    vol = min(va0, va1) if chamber == 0 else min(vb0, vb1)  # no tuple index: nothing here can raise
     piston_area = cyl[3] if chamber == 0 else cyl[4]
     bound = (rt * max(thermo[0], thermo[1]) * area_m2 * flow_slope + thermo[2] * piston_area * abs(xd)) / vol
     return max(SUBSTEPS, int(np.ceil(bound * dt_s / STABLE_STEP)))
 
 
-@_k.jit
+@_k.jit_inline
 def _tick_point(mc, chamber, u, z_j, tau_s, x, xd, xdd, t_j, t_in):
     """What Ṗ depends on besides the pressure at time t_in into tick j (which starts t_j after now, spool
     z_j, held command u): (spool, open area |Av|, V, V̇) of the chamber."""
@@ -80,7 +80,7 @@ def _tick_point(mc, chamber, u, z_j, tau_s, x, xd, xdd, t_j, t_in):
     return z_t, np.abs(_k.valve_area(coeffs, z_t)), vol, vol_d  # eq. 15
 
 
-@_k.jit
+@_k.jit_inline
 def _rate(mc, point, p, line_vg):
     """Ṗ of the chamber at pressure p and the `_tick_point` `point` (eq. 1, 13–14), behind a line of
     V_l/γ = `line_vg` (0: none)."""
@@ -90,7 +90,7 @@ def _rate(mc, point, p, line_vg):
     return _line.pressure_rate(rt, thermo, p, vol, vol_d, mdot, line_vg)  # eq. 1
 
 
-@_k.jit
+@_k.jit_inline
 def predicted_pressure(mc, chamber, p, z_now, pending, decay, tau_s, dt_s, x, xd, xdd, flow_slope, line_vg):
     """The chamber's pressure after the pending commands `pending` (1-D, oldest first, as the valve
     will get them) have acted for one tick each, from pressure `p` and spool `z_now` now, the piston
