@@ -22,6 +22,14 @@ the functions it calls (numba issue #1833); kernels that call across files there
 `sources_digest(...)` of every file they inline, which is part of numba's cache key (see
 `orthosim.control.backstepping`).
 
+Reference counts: numba increfs a compiled function's array arguments on entry (and every array view it
+makes) and decrefs them on return; its pruning pass removes these atomic operations only where every
+exit of the function decrefs, and an exit that raises, or that propagates the error status of a call to
+a compiled function LLVM did not inline, does not. The per-tick kernels (the controllers' ticks, the
+compiled bench loop) are therefore written so that nothing in them can raise: `jit_inline` kernels are
+inlined into their callers in numba's IR (no call, no status to check; numba cannot inline a call with
+`*args`), and `copy_into` replaces slice assignment (which raises on a shape mismatch).
+
 Importing this module imports numba: `orthosim.actuator` imports it lazily (only the C plugin's entry
 point runs during `import mujoco`, and it must stay cheap).
 """
@@ -40,7 +48,7 @@ from orthosim.actuator.params import REGULARISATION_RATIO
 #: Decorator of every compiled kernel of the project.
 jit = numba.njit(cache=True, error_model="numpy")
 
-#: `jit` for a kernel that its callers inline in numba's IR (see module docstring).
+#: `jit` for a kernel that compiled callers inline in numba's IR (module docstring, "Reference counts").
 jit_inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 #: A plain Python function (numpy arrays in, arrays out) that compiled kernels may also call on floats.
@@ -371,6 +379,15 @@ def pressure_rate_loop(rt, thermo, p, volume, volume_rate, mdot, out):
 def spool_rate_loop(valve_tau, z, u, out):
     for i in range(z.shape[0]):
         out[i] = spool_rate(valve_tau, z[i], u[i])
+
+
+@jit_inline
+def copy_into(dst, src):
+    """dst[...] = src element by element, for arrays of one shape (unchecked): a compiled loop's slice
+    assignment may raise (shape mismatch), and that keeps numba from pruning the loop's reference counts
+    (module docstring)."""
+    for i in np.ndindex(src.shape):
+        dst[i] = src[i]
 
 
 _F8 = np.dtype(float)

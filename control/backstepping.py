@@ -258,7 +258,7 @@ def _make_step_kernel(digest: str, predict: bool):
     """The tick kernel; `predict` (a constant of the compiled code) is whether it runs the delay predictor
     (D > 0): numba prunes the untaken branches, so a kernel without it does not compile the predictor."""
 
-    @_k.jit
+    @_k.jit_inline
     def backstepping_step(mc, dc, g, pm, p, x, xd, xdd, f, fr, fa, k, kr, ka, integral, z, pending, z_now, u,
                           pd, clipped, diag):
         """One tick for B cylinders × 2 chambers. mc: model constants (`kernels.constants_array`), dc:

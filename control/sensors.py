@@ -138,7 +138,7 @@ def _adc(value, noise, quantum, lo, hi):
     return np.minimum(np.maximum(v, lo), hi)  # full scale of the sensor
 
 
-@_k.jit
+@_k.jit_inline
 def _measure_kernel(c, a, gain, p_true, x_true, noise_p, noise_x, first, state, p, x, v, acc):
     """One sample for B cylinders. c = (pressure quantum, min, max, position quantum, min, max); a (3, 3)
     and gain (3,): the estimator's row form x⁺ = x·a + y·gain; `state` (B, 3) updated in place (set to

@@ -39,7 +39,7 @@ import sys
 import numpy as np
 
 from orthosim.actuator import kernels as _k
-from orthosim.actuator.kernels import jit
+from orthosim.actuator.kernels import copy_into, jit
 from orthosim.control import backstepping as _backstepping
 from orthosim.control import sensors as _sensors
 from orthosim.control.backstepping import _STEP_KERNELS, BacksteppingController
@@ -80,7 +80,7 @@ def unsupported(plant, controller, sensors, *, vent: bool, faults) -> str | None
     return None
 
 
-@jit
+@_k.jit_inline
 def _sense(sense, k, t, first, packed, p_true, x_true, p, x, v, acc):
     """Stage 2: the tick's measurement from the true plant row `packed` (B, PLANT_WIDTH) into p, x, v, acc."""
     adc, a, gain, offset, drift, biased, t0, noise_p, noise_x, state = sense
@@ -91,7 +91,7 @@ def _sense(sense, k, t, first, packed, p_true, x_true, p, x, v, acc):
     _measure_kernel(adc, a, gain, p_true, x_true, noise_p[k], noise_x[k], first, state, p, x, v, acc)
 
 
-@jit
+@_k.jit_inline
 def _advance(model, data, nstep, single_stage):
     """Stage 7: `MujocoPlant.advance` (the same C calls in the same order)."""
     if single_stage:
@@ -117,7 +117,9 @@ def _make_ticks(digest: str, predict: bool):
         digest  # noqa: B018  part of numba's cache key: sources of every inlined file
         model, data, nstep, single_stage, ctrl, chambers, load_actuator, time_buf, delay, guard_every = mj
         times, fd, fr, fa, kd, kr, ka, load = refs
-        constants, state = control
+        (mc, dc, gains, pm), (integral, z_hat, pending, z_now) = control  # unpacked: numba inlines no *args
+        g_act, g_len, g_vel, g_qpos, g_qvel, g_rows, g_atm, g_tendon, g_centre, g_qadr, g_dadr = gather
+        w_number, w_idx, w_seen, w_act, w_lo, w_hi, w_qpos, w_qvel = guard
         active, members, chambers_f, s_kind, s_value, held, held_set, last_p, has_last, c_kind, c_value, \
             input_at, input_values, fault_inputs = faults
         rec_time, rec_plant, rec_u, rec_pd, rec_clipped, rec_p, rec_x = rec
@@ -125,7 +127,8 @@ def _make_ticks(digest: str, predict: bool):
         n = rec_time.shape[0]
         for k in range(k0, k1):
             packed = rec_plant[k]
-            _gather_state(*gather, packed)  # 1. read
+            _gather_state(g_act, g_len, g_vel, g_qpos, g_qvel, g_rows, g_atm, g_tendon, g_centre, g_qadr, g_dadr,
+                          packed)  # 1. read
             mj_getState(model, data, time_buf.ctypes.data, STATE_TIME)
             rec_time[k] = time_buf[0]
             _sense(sense, k, times[k], first and k == k0, packed, p_true, x_true, p_raw, x, v, acc)  # 2.
@@ -135,25 +138,26 @@ def _make_ticks(digest: str, predict: bool):
                     fault_inputs[2 * c] = input_values[j, 0, c, 0]
                     fault_inputs[2 * c + 1] = input_values[j, 0, c, 1]
             sensor_faults(k, active, members, chambers_f, s_kind, s_value, held, held_set, last_p, has_last, p_raw, p)
-            rec_p[k] = p
-            rec_x[k] = x
+            copy_into(rec_p[k], p)
+            copy_into(rec_x[k], x)
             if predict:  # 4. controller
-                _STEP_PREDICT(*constants, p, x, v, acc, fd[k], fr[k], fa[k], kd[k], kr[k], ka[k], *state,
-                              u, pd, clipped, diag)
+                _STEP_PREDICT(mc, dc, gains, pm, p, x, v, acc, fd[k], fr[k], fa[k], kd[k], kr[k], ka[k], integral,
+                              z_hat, pending, z_now, u, pd, clipped, diag)
             else:
-                _STEP(*constants, p, x, v, acc, fd[k], fr[k], fa[k], kd[k], kr[k], ka[k], *state,
-                      u, pd, clipped, diag)
+                _STEP(mc, dc, gains, pm, p, x, v, acc, fd[k], fr[k], fa[k], kd[k], kr[k], ka[k], integral, z_hat,
+                      pending, z_now, u, pd, clipped, diag)
             if k + delay < n:  # the transport delay (`CommandDelay`)
-                rec_u[k + delay] = u
-                rec_pd[k + delay] = pd
-                rec_clipped[k + delay] = clipped
+                copy_into(rec_u[k + delay], u)
+                copy_into(rec_pd[k + delay], pd)
+                copy_into(rec_clipped[k + delay], clipped)
             command_faults(k, active, members, chambers_f, c_kind, c_value, rec_u[k])  # 5. a stuck valve
             for c in range(2):  # 6. apply
                 ctrl[chambers[c]] = rec_u[k, 0, c]
             if load_actuator >= 0:
                 ctrl[load_actuator] = load[k, 0]
             _advance(model, data, nstep, single_stage)  # 7. step
-            if (k % guard_every == guard_every - 1 or k == n - 1) and not _guard_ok(*guard):
+            if (k % guard_every == guard_every - 1 or k == n - 1) and not _guard_ok(w_number, w_idx, w_seen, w_act, w_lo, w_hi,
+                                                                                  w_qpos, w_qvel):
                 return k, True
         return k1, False
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from orthosim.actuator import PLUGIN_NAME, PneumaticParams
 from orthosim.actuator.params import write_plant_keys
-from orthosim.actuator.kernels import jit
+from orthosim.actuator.kernels import jit, jit_inline
 from orthosim.control.types import ControlOutput, Measurement
 from orthosim.sims.input.reference import ReferenceTable
 from orthosim.sims.input.scenario import Scenario, ScenarioError
@@ -80,7 +80,7 @@ GUARD_SPOOL = 10.0
 GUARD_QVEL = 1e4
 
 
-@jit
+@jit_inline
 def _guard_ok(warning_number, warning_idx, seen, act, lo, hi, qpos, qvel):
     """The guard's fast path: no new fatal warning, act within [lo, hi], qpos finite, |qvel| <= GUARD_QVEL
     (NaN fails every comparison)."""
@@ -291,7 +291,7 @@ def _packed_views(packed: np.ndarray) -> list[np.ndarray]:
     return [packed[key] for key in _VIEW_KEYS[packed.ndim]]
 
 
-@jit
+@jit_inline
 def _gather_state(act, ten_length, ten_velocity, qpos, qvel, act_rows, atm_pa, tendon, range_centre_m,
                   qpos_adr, dof_adr, out):
     """One MjData's PlantState into out (1, PLANT_WIDTH): absolute pressures, spools, air drawn (act rows

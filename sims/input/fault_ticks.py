@@ -12,25 +12,25 @@ from Python each tick; the compiled bench loop (sims/engine/bench_tick.py) calls
 
 from __future__ import annotations
 
-from orthosim.actuator.kernels import jit
+from orthosim.actuator.kernels import copy_into, jit, jit_inline
 
 SENSOR_NONE, SENSOR_VALUE, SENSOR_HELD = 0, 1, 2
 COMMAND_NONE, COMMAND_VALUE = 0, 1
 
 
-@jit
+@jit_inline
 def sensor_faults(k, active, members, chambers, sensor_kind, sensor_value, held, held_set, last_p, has_last,
                   p_raw, p):
     """What the controller sees at tick k: p (B, 2) = the raw measured pressures p_raw with each active
     sensor fault applied in the schedule's order. Returns whether one applied."""
-    p[:] = p_raw
+    copy_into(p, p_raw)
     changed = False
     for i in range(active.shape[0]):
         kind = sensor_kind[i]
         if not active[i, k] or kind == SENSOR_NONE:
             continue
         if kind == SENSOR_HELD and not held_set[i]:
-            held[i] = last_p if has_last[0] else p_raw
+            copy_into(held[i], last_p if has_last[0] else p_raw)
             held_set[i] = True
         for b in range(p.shape[0]):
             if members[i, b]:
@@ -38,12 +38,12 @@ def sensor_faults(k, active, members, chambers, sensor_kind, sensor_value, held,
                     if chambers[i, c]:
                         p[b, c] = sensor_value[i] if kind == SENSOR_VALUE else held[i, b, c]
                         changed = True
-    last_p[:] = p_raw
+    copy_into(last_p, p_raw)
     has_last[0] = True
     return changed
 
 
-@jit
+@jit_inline
 def command_faults(k, active, members, chambers, command_kind, command_value, u):
     """The valve commands u (B, 2) at tick k with each active valve fault applied, in place. Returns whether
     one applied."""
