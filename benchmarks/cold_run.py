@@ -10,11 +10,12 @@ the estimate least disturbed by other load on a shared machine), CPU = user + sy
 
     python benchmarks/cold_run.py [SCENARIO] [--repeats N] [--kernels]
 
-Measured 2026-12-18, tremor-severe (its baseline included), editable install, this 2-core machine with
-another process on one core (load ≈ 2.2): cold 20.5 s wall, 20.5 s CPU (runs 20.5–23.0); warm 6.6 s
-wall, 6.8 s CPU. The cold run's kernels compile in 14.2 s: _command 3.1, backstepping_step 2.0,
-_wflc_track 2.0, _observe 1.3, _suppress_step 1.2, _front_sample 0.9, _desired_loop 0.8, eleven more
-0.1–0.5 s each (numba's one-time start-up and its first complex kernel inside these).
+Measured 2026-12-18, tremor-severe (its baseline included), editable install, this 2-core machine
+shared with another process: cold 24.0 s wall, 24.7 s CPU; warm 6.5 s wall, 7.1 s CPU. The cold run's
+kernels compile in 16.5 s: backstepping_step 5.1 (its callees are inlined in numba's IR:
+actuator/kernels.py, "Reference counts"), _command 3.0, _wflc_track 1.8, _observe 1.2, _suppress_step
+1.2, _front_sample 0.8, _desired_loop 0.7, eleven more 0.1–0.4 s each (numba's one-time start-up and
+its first complex kernel inside these).
 """
 
 from __future__ import annotations

@@ -156,8 +156,8 @@ def _make_ticks(digest: str, predict: bool):
             if load_actuator >= 0:
                 ctrl[load_actuator] = load[k, 0]
             _advance(model, data, nstep, single_stage)  # 7. step
-            if (k % guard_every == guard_every - 1 or k == n - 1) and not _guard_ok(w_number, w_idx, w_seen, w_act, w_lo, w_hi,
-                                                                                  w_qpos, w_qvel):
+            if (k % guard_every == guard_every - 1 or k == n - 1) and not _guard_ok(
+                    w_number, w_idx, w_seen, w_act, w_lo, w_hi, w_qpos, w_qvel):
                 return k, True
         return k1, False
 
