@@ -28,7 +28,8 @@ exit of the function decrefs, and an exit that raises, or that propagates the er
 a compiled function LLVM did not inline, does not. The per-tick kernels (the controllers' ticks, the
 compiled bench loop) are therefore written so that nothing in them can raise: `jit_inline` kernels are
 inlined into their callers in numba's IR (no call, no status to check; numba cannot inline a call with
-`*args`), and `copy_into` replaces slice assignment (which raises on a shape mismatch).
+`*args`; inlined code compiles with its caller's options, and every caller is `jit`), and `copy_into`
+replaces slice assignment (which raises on a shape mismatch).
 
 Importing this module imports numba: `orthosim.actuator` imports it lazily (only the C plugin's entry
 point runs during `import mujoco`, and it must stay cheap).
