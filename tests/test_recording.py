@@ -425,7 +425,8 @@ def test_signals_equal_traces_csv_columns(tmp_path):
     assert {"/signals/force", "/signals/pressure", "/signals/other/joint_velocity_rad_s"} <= signals
     assert rb.static("/signals/force", "SeriesLines:names") == ["F actual", "F desired"]
     assert rb.static("/signals/pressure", "SeriesLines:visible_series") == [True] * 4 + [False] * 2
-    assert rb.static("/signals/joint", "SeriesLines:visible_series") == [True] * 3  # angle, target, load servo
+    # angle, load servo; the voluntary target (a wearer's, zeros on the bench) hidden
+    assert rb.static("/signals/joint", "SeriesLines:visible_series") == [True, False, True]
     # the bench is a slide: the joint panel says m
     bp = blueprint_view_names(path)
     assert "Joint: angle vs voluntary target (m)" in bp
