@@ -47,8 +47,9 @@ class Timed:
             self.calls += 1
 
 
-def instrumented(scenario) -> dict[str, float]:
-    """Per-tick µs of each part, from a run with the plant, sensors and controller methods wrapped."""
+def bench_setup(scenario):
+    """(plant, refs, controller, sensors, nstep): a bench run built by hand as `loop.simulate` builds it,
+    the plant reset at the first tick (for benchmarks that wrap its parts)."""
     model = loop.build_model(scenario)
     nstep = loop.steps_per_tick(model, scenario.control_rate_hz)
     params = loop.PneumaticParams.from_model(model, 0)
@@ -60,6 +61,12 @@ def instrumented(scenario) -> dict[str, float]:
         - params.supply.atm_pressure
     controller.reset(1)
     plant.reset(float(times[0]), gauge[None, :], refs.load_position_m[0])
+    return plant, refs, controller, sensors, nstep
+
+
+def instrumented(scenario) -> dict[str, float]:
+    """Per-tick µs of each part, from a run with the plant, sensors and controller methods wrapped."""
+    plant, refs, controller, sensors, nstep = bench_setup(scenario)
     parts = {"physics (plant.advance: the steps)": Timed(plant.advance), "plant read": Timed(plant.read),
              "sensors.measure": Timed(sensors.measure), "controller.step": Timed(controller.step)}
     plant.advance, plant.read = parts["physics (plant.advance: the steps)"], parts["plant read"]
@@ -67,7 +74,7 @@ def instrumented(scenario) -> dict[str, float]:
     t = time.perf_counter()
     loop.run_loop(plant, controller, sensors, refs, nstep, load_commands=refs.load_position_m)
     total = time.perf_counter() - t
-    n = len(times)
+    n = len(refs.times_s)
     out = {k: 1e6 * v.total / n for k, v in parts.items()}
     out["loop (reference, apply, record, wrappers)"] = 1e6 * total / n - sum(out.values())
     out["total"] = 1e6 * total / n

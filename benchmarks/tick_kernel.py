@@ -23,6 +23,8 @@ from orthosim.control import backstepping
 from orthosim.sims.engine import loop
 from orthosim.sims.input.scenario import load_scenario
 
+from closed_loop import bench_setup  # this folder's closed-loop benchmark (the script's folder is on sys.path)
+
 REPLAYS = 7
 
 
@@ -42,16 +44,7 @@ def _make_replay(kernel):
 
 def recorded_inputs(scenario):
     """(controller, the ten per-tick input arrays stacked over the run's ticks)."""
-    model = loop.build_model(scenario)
-    params = loop.PneumaticParams.from_model(model, 0)
-    plant = loop.MujocoPlant(model)
-    times = loop.tick_times(scenario)
-    refs = loop.ReferenceTable(scenario, times)
-    controller, sensors = loop.make_controller_and_sensors(scenario, params)
-    gauge = loop.desired_mean_pressures(params, refs.mean_force_n, refs.mean_stiffness_n_m, 0.0) \
-        - params.supply.atm_pressure
-    controller.reset(1)
-    plant.reset(float(times[0]), gauge[None, :], refs.load_position_m[0])
+    plant, refs, controller, sensors, nstep = bench_setup(scenario)
     rows, step = [], controller.step
 
     def recording_step(measurement, reference):
@@ -59,8 +52,7 @@ def recorded_inputs(scenario):
         return step(measurement, reference)
 
     controller.step = recording_step
-    loop.run_loop(plant, controller, sensors, refs, loop.steps_per_tick(model, scenario.control_rate_hz),
-                  load_commands=refs.load_position_m)
+    loop.run_loop(plant, controller, sensors, refs, nstep, load_commands=refs.load_position_m)
     controller.step = step
     return controller, [np.ascontiguousarray(np.stack([r[i] for r in rows])) for i in range(10)]
 
