@@ -50,6 +50,7 @@ from orthosim.sims.engine.loop import (_SINGLE_STAGE, MujocoPlant, TickLog, _fin
                                        make_guard)
 from orthosim.sims.input import fault_ticks as _fault_ticks
 from orthosim.sims.input.fault_ticks import command_faults, sensor_faults
+from orthosim.sims.input.faults import FaultSchedule
 from orthosim.sims.engine.mujoco_c import (STATE_TIME, mj_fwdPosition, mj_fwdVelocity, mj_getState, mj_step,
                                            mj_step1, mj_step2)
 
@@ -57,14 +58,6 @@ from orthosim.sims.engine.mujoco_c import (STATE_TIME, mj_fwdPosition, mj_fwdVel
 CHUNK_TICKS = 1000
 
 _STEP, _STEP_PREDICT = _STEP_KERNELS  # module globals: the compiled loop calls them by name
-
-
-def _no_faults(n_ticks: int) -> tuple:
-    """`FaultSchedule.kernel_arguments` of a run without faults (no fault ever active)."""
-    return (np.zeros((0, n_ticks), dtype=bool), np.zeros((0, 1), dtype=bool), np.zeros((0, 2), dtype=bool),
-            np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 1, 2)), np.zeros(0, dtype=bool), np.zeros((1, 2)),
-            np.zeros(1, dtype=bool), np.zeros(0, dtype=np.int64), np.zeros(0), np.full(n_ticks, -1, dtype=np.int64),
-            np.zeros((0, 1, 2, 2)))
 
 
 def unsupported(plant, controller, sensors, *, vent: bool, faults) -> str | None:
@@ -188,7 +181,8 @@ def run(plant: MujocoPlant, controller: BacksteppingController, sensors: SensorS
              refs.stiffness_rate_n_m_s, refs.stiffness_accel_n_m_s2, load)
     rows = (rec.time_s, rec.plant, rec.valve_command, rec.pressure_desired_pa, rec.clipped,
             rec.pressure_measured_pa, rec.piston_position_measured_m)
-    fault_args = _no_faults(n) if faults is None else faults.kernel_arguments()
+    # without faults: an empty schedule's arrays (no fault ever active), of the same types
+    fault_args = (FaultSchedule([()], times, plant, (0.0, 0.0)) if faults is None else faults).kernel_arguments()
     scratch = (np.empty((1, 2)), np.empty(1), np.empty((1, 2)), np.empty((1, 2)), np.empty(1), np.empty(1), np.empty(1),
                np.empty((1, 2)), np.empty((1, 2)), np.empty(1, dtype=bool), diag)
     ticks = _TICKS[controller.predict_ticks > 0]
