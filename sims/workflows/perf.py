@@ -188,6 +188,7 @@ def closed_loop(duration_s: float = 20.0, scenario_name: str = "paper-fig4",
         run_scenario(scenario.with_duration(min(duration_s, 0.5)), rrd=False, engine=engine)
     walls = {e: [] for e in CLOSED_LOOP_ENGINES}
     results, one_calls, per_ticks, replays = {}, [], [], []
+    commanded = simulate(scenario, engine="compiled")  # the commands replayed (the same in every run)
     for _ in range(max(1, repeats)):
         for engine in CLOSED_LOOP_ENGINES:
             r = run_scenario(scenario, rrd=False, engine=engine)
@@ -197,7 +198,7 @@ def closed_loop(duration_s: float = 20.0, scenario_name: str = "paper-fig4",
         one_call, per_tick, nstep = bare_physics(scenario, len(r.traces))
         one_calls.append(one_call)
         per_ticks.append(per_tick)
-        replays.append(replayed_physics(simulate(scenario, engine="compiled")))
+        replays.append(replayed_physics(commanded))
     result = results["compiled"]
     run = result.metrics["run"]
     n_ticks = len(result.traces)
