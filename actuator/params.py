@@ -294,6 +294,13 @@ class PneumaticParams:
         plugin.config = {**plugin.config, **self.to_config()}
 
 
+def plant_range_error(key: str, value: float) -> str | None:
+    """The allowed range of PLANT_KEYS `key` (e.g. "a value in [0, 100] (m; 0 = no line)") if `value` is
+    outside it, else None: for options that mirror a plant key (the controller's nominal line)."""
+    ok, expected = _PLANT_RANGES[key]
+    return None if ok(value) else expected
+
+
 def plant_value(key: str, value: object) -> float:
     """A PLANT_KEYS value, validated as the C plugin does at compile (`ValueError` naming the key, the
     value and the allowed range)."""

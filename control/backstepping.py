@@ -39,7 +39,7 @@ import numpy as np
 from orthosim.actuator import PneumaticParams, Thermo, flow_function, valve_area, valve_area_derivative
 from orthosim.actuator import kernels as _k
 from orthosim.actuator.model import kernel_constants
-from orthosim.actuator.params import DEFAULT_LINE_DIAMETER_M
+from orthosim.actuator.params import DEFAULT_LINE_DIAMETER_M, plant_range_error
 from orthosim.control import desired as _desired
 from orthosim.control import line as _line
 from orthosim.control import observer as _observer
@@ -92,12 +92,10 @@ class BacksteppingOptions:
             integers=(() if self.predict_ticks is None else (("predict_ticks", 0, MAX_PREDICT_TICKS),)))
         if self.mu_floor_fraction >= 1:
             raise ValueError(f"mu_floor_fraction = {self.mu_floor_fraction!r}: expected a value in (0, 1)")
-        if self.line_length_m > 100:  # the plant's line ranges (docs/pneumatic.md)
-            raise ValueError(f"controller option 'line_length_m' = {self.line_length_m!r}: expected a value in "
-                             "[0, 100] (m; 0 = no line)")
-        if self.line_diameter_m > 0.1:
-            raise ValueError(f"controller option 'line_diameter_m' = {self.line_diameter_m!r}: expected a value "
-                             "in (0, 0.1] (m, inner)")
+        for key, name in (("line_length", "line_length_m"), ("line_diameter", "line_diameter_m")):
+            expected = plant_range_error(key, getattr(self, name))  # the plant's line ranges (docs/pneumatic.md)
+            if expected is not None:
+                raise ValueError(f"controller option '{name}' = {getattr(self, name)!r}: expected {expected}")
 
     @property
     def thermo(self) -> Thermo:
